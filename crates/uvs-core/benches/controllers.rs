@@ -61,7 +61,7 @@ fn replay<T>(
 fn controllers(c: &mut Criterion) {
     for kind in Kind::ALL {
         let setup = Setup::new(kind);
-        let (k, dt) = (setup.k, setup.scenario.dt);
+        let dt = setup.scenario.dt;
         let streams = [
             ("camera_rate", setup.record(RECORD, None, false)),
             ("sample_every_step", setup.record(RECORD, None, true)),
@@ -75,7 +75,7 @@ fn controllers(c: &mut Criterion) {
                         rec,
                         || setup.controller(),
                         |ctl, inp| {
-                            let tau = step_ctl(ctl, inp, k, dt).expect("replayed step");
+                            let tau = step_ctl(ctl, inp, dt).expect("replayed step");
                             black_box(tau);
                         },
                     )
@@ -97,9 +97,15 @@ fn controllers(c: &mut Criterion) {
                         |sc, inp| {
                             let f = inp.sample.map(|s| (s.t, s.corners));
                             let tau = sc
-                                .step(inp.t, dt, &inp.q, &inp.dq, f.as_ref().map(|(t, c)| (*t, c)))
+                                .step(
+                                    inp.t,
+                                    dt,
+                                    inp.q.as_slice(),
+                                    inp.dq.as_slice(),
+                                    f.as_ref().map(|(t, c)| (*t, c)),
+                                )
                                 .expect("replayed step");
-                            black_box(tau);
+                            black_box(tau.len());
                         },
                     )
                 })
@@ -141,9 +147,7 @@ fn breakdown(c: &mut Criterion) {
     let model = &setup.model;
     let link = model.link_index("target_link").expect("link");
     let mut data = Data::new(model);
-    let h = 0.5 * setup.scenario.robot.marker_side;
-    let z = setup.scenario.robot.marker_z;
-    let pts = [[-h, h, z], [h, h, z], [h, -h, z], [-h, -h, z]];
+    let (pts, _) = setup.scenario.robot.marker_corners_local();
     let mut jac = [0.0; 12];
     let mut i = 0usize;
     c.bench_function("breakdown/link_pose_and_4_point_jacobians", |b| {

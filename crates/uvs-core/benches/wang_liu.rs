@@ -88,6 +88,7 @@ fn bench_step(c: &mut Criterion) {
                     qdot: &qdot,
                     y_d: &y_d,
                     yd_dot: &yd_dot,
+                    qdot_null: None,
                 };
                 ctl.step(black_box(&inp), 1e-3).unwrap();
                 ctl.torque(&fphi, &mut tau).unwrap();

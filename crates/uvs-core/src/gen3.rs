@@ -31,6 +31,21 @@ pub const FIXED_JOINTS: [f64; 3] = [0.0, 0.0, 0.0];
 /// Indices of the reduced model's active joints θ1, θ2, θ4, θ6 in the 7-vector θ1…θ7.
 pub const ACTIVE_JOINTS: [usize; 4] = [0, 1, 3, 5];
 
+/// The joint-sign map between the seed's angles and the URDF's, the one definition of it:
+/// `q = URDF_SIGN ∘ θ` for the reduced joints `[θ1, θ2, θ4, θ6]` (Table 2 writes joints 4 and 6
+/// as `−θ + π`, the URDF's zero pose absorbs the π: `q4 = −θ4`, `q6 = −θ6`).
+pub const URDF_SIGN: [f64; 4] = [1.0, 1.0, -1.0, -1.0];
+
+/// URDF angles `q` of the reduced Gen3 from the seed's `θ` ([`URDF_SIGN`]).
+pub fn seed_to_urdf(theta: &[f64; 4]) -> [f64; 4] {
+    core::array::from_fn(|i| URDF_SIGN[i] * theta[i])
+}
+
+/// The seed's `θ` from URDF angles `q` (the map is its own inverse).
+pub fn urdf_to_seed(q: &[f64; 4]) -> [f64; 4] {
+    seed_to_urdf(q)
+}
+
 /// Link lengths of the reduced model (Leite–Lizarralde §1.1): `l1 = d0`, `l2 = −d3`,
 /// `l3 = −d5`, `l4 = −d7` of Table 2.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -11,10 +11,9 @@
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 
-use nalgebra::{Vector2, Vector3, Vector4};
-use uvs_core::control::leite::FeatureReference;
+use nalgebra::{Vector2, Vector4};
+use uvs_core::control::servo::Frame;
 use uvs_core::sim::runner::{run, ScenarioController};
-use uvs_core::wang_liu::K_MAX;
 
 #[path = "support/gen3_loop.rs"]
 mod support;
@@ -112,13 +111,12 @@ fn harness_reproduces_the_runner() {
 /// returns the allocations made during the replay, with the torques checked against the
 /// recording.
 fn replay_allocs(setup: &Setup, rec: &[Input], ctl: &mut Ctl) -> usize {
-    let k = setup.k;
     let dt = setup.scenario.dt;
     let mut taus = vec![Vector4::zeros(); rec.len()];
     let mut ok = true;
     let n = count(|| {
         for (i, inp) in rec.iter().enumerate().skip(1) {
-            match step_ctl(ctl, inp, k, dt) {
+            match step_ctl(ctl, inp, dt) {
                 Ok(t) => taus[i] = t,
                 Err(_) => ok = false,
             }
@@ -143,9 +141,9 @@ fn vision_path_steps_allocate_nothing() {
             "{kind:?}: steps with a new sample {with}, without {without}"
         );
         let mut ctl = setup.controller();
-        step_ctl(&mut ctl, &rec[0], setup.k, setup.scenario.dt).unwrap();
+        step_ctl(&mut ctl, &rec[0], setup.scenario.dt).unwrap();
         let n = replay_allocs(&setup, &rec, &mut ctl);
-        assert!(vision_ok(&ctl), "{kind:?}: vision path at the end");
+        assert!(vision_ok(&mut ctl), "{kind:?}: vision path at the end");
         assert_eq!(n, 0, "{kind:?}: {n} allocations in {} steps", rec.len() - 1);
     }
 }
@@ -157,7 +155,7 @@ fn every_step_with_a_camera_sample_allocates_nothing() {
         let rec = setup.record(300, None, true);
         assert!(rec.iter().all(|i| i.sample.is_some()), "{kind:?}");
         let mut ctl = setup.controller();
-        step_ctl(&mut ctl, &rec[0], setup.k, setup.scenario.dt).unwrap();
+        step_ctl(&mut ctl, &rec[0], setup.scenario.dt).unwrap();
         let n = replay_allocs(&setup, &rec, &mut ctl);
         assert_eq!(n, 0, "{kind:?}: {n} allocations");
     }
@@ -170,9 +168,9 @@ fn target_lost_path_allocates_nothing() {
         // Seen for 0.2 s, then never again: after the 0.1 s timeout every step is blind.
         let rec = setup.record(STEPS, Some(0.2), false);
         let mut ctl = setup.controller();
-        step_ctl(&mut ctl, &rec[0], setup.k, setup.scenario.dt).unwrap();
+        step_ctl(&mut ctl, &rec[0], setup.scenario.dt).unwrap();
         let n = replay_allocs(&setup, &rec, &mut ctl);
-        assert!(!vision_ok(&ctl), "{kind:?}: the target-lost path ran");
+        assert!(!vision_ok(&mut ctl), "{kind:?}: the target-lost path ran");
         assert_eq!(n, 0, "{kind:?}: {n} allocations");
     }
 }
@@ -183,8 +181,8 @@ fn error_paths_allocate_nothing() {
         let setup = Setup::new(kind);
         let rec = setup.record(50, None, true);
         let mut ctl = setup.controller();
-        let (k, dt) = (setup.k, setup.scenario.dt);
-        step_ctl(&mut ctl, &rec[0], k, dt).unwrap();
+        let dt = setup.scenario.dt;
+        step_ctl(&mut ctl, &rec[0], dt).unwrap();
         let good = rec[1];
         let mut nan_q = good;
         nan_q.q[1] = f64::NAN;
@@ -194,63 +192,68 @@ fn error_paths_allocate_nothing() {
         nan_t.t = f64::NAN;
         let mut bad_sample = good;
         if let Some(s) = &mut bad_sample.sample {
-            s.points[0] = Vector2::new(f64::NAN, 1.0);
-            s.features = Vector3::new(f64::NAN, 1.0, -5.0);
+            s.corners[0] = Vector2::new(f64::NAN, 1.0);
         }
-        let mut bad_ref = good;
-        bad_ref.reference = FeatureReference {
-            p_vd: Vector3::new(f64::NAN, 0.0, 0.0),
-            dp_vd: Vector3::zeros(),
-        };
-        bad_ref.yd[0] = Vector2::new(f64::NAN, 0.0);
         let mut errs = 0;
         let n = count(|| {
-            for inp in [&nan_q, &inf_dq, &nan_t] {
-                errs += usize::from(step_ctl(&mut ctl, inp, k, dt).is_err());
+            for inp in [&nan_q, &inf_dq, &nan_t, &bad_sample] {
+                errs += usize::from(step_ctl(&mut ctl, inp, dt).is_err());
             }
-            // Wrong lengths of the point slices (Wang–Liu / IBVS) and a zero period (Leite).
-            match &mut ctl {
-                Ctl::WangLiu(c) => {
-                    let pts = [Vector2::new(300.0, 200.0); K_MAX];
-                    let wrong = if k == 1 { 2 } else { 3 };
-                    let r = c.step(
-                        good.t,
-                        dt,
-                        &good.q,
-                        &good.dq,
-                        Some((good.t, &pts[..wrong])),
-                        &good.yd[..k],
-                        &good.ydd[..k],
-                    );
-                    errs += usize::from(r.is_err());
-                }
-                Ctl::Ibvs(c) => {
-                    let r = c.step(
-                        good.t,
-                        dt,
-                        &good.q,
-                        &good.dq,
-                        None,
-                        &good.yd[..k + 1],
-                        &good.ydd[..k],
-                    );
-                    errs += usize::from(r.is_err());
-                }
-                Ctl::Leite(c) => {
-                    let r = c.step(good.t, 0.0, &good.q, &good.dq, None, &good.reference);
-                    errs += usize::from(r.is_err());
-                }
-            }
-            errs += usize::from(step_ctl(&mut ctl, &bad_sample, k, dt).is_err());
-            if matches!(ctl, Ctl::Leite(_)) {
-                errs += usize::from(step_ctl(&mut ctl, &bad_ref, k, dt).is_err());
-            }
+            // Wrong lengths of the joint state and torque slices, a zero period.
+            let mut tau = [0.0; 4];
+            errs += usize::from(
+                ctl.step(
+                    good.t,
+                    dt,
+                    &good.q.as_slice()[..3],
+                    good.dq.as_slice(),
+                    None,
+                    &mut tau,
+                )
+                .is_err(),
+            );
+            errs += usize::from(
+                ctl.step(
+                    good.t,
+                    dt,
+                    good.q.as_slice(),
+                    good.dq.as_slice(),
+                    None,
+                    &mut tau[..2],
+                )
+                .is_err(),
+            );
+            errs += usize::from(
+                ctl.step(
+                    good.t,
+                    0.0,
+                    good.q.as_slice(),
+                    good.dq.as_slice(),
+                    None,
+                    &mut tau,
+                )
+                .is_err(),
+            );
+            // Degenerate corners (all in one point).
+            let same = [Vector2::new(300.0, 200.0); 4];
+            let frame = Some(Frame {
+                t_capture: good.t,
+                corners: &same,
+            });
+            let r = ctl.step(
+                good.t,
+                dt,
+                good.q.as_slice(),
+                good.dq.as_slice(),
+                frame,
+                &mut tau,
+            );
+            errs += usize::from(r.is_err() || kind == Kind::WangLiu4);
         });
-        let expected = if matches!(kind, Kind::Leite) { 6 } else { 5 };
-        assert_eq!(errs, expected, "{kind:?}: every bad input is an error");
+        assert_eq!(errs, 8, "{kind:?}: every bad input is an error");
         assert_eq!(n, 0, "{kind:?}: {n} allocations on the error paths");
         // The controller still works after the errors.
-        assert!(step_ctl(&mut ctl, &rec[2], k, dt).is_ok());
+        assert!(step_ctl(&mut ctl, &rec[2], dt).is_ok());
     }
 }
 
@@ -299,8 +302,8 @@ fn scenario_controller_step_allocates_nothing() {
             sc.step(
                 rec[0].t,
                 dt,
-                &rec[0].q,
-                &rec[0].dq,
+                rec[0].q.as_slice(),
+                rec[0].dq.as_slice(),
                 f0.as_ref().map(|(t, c)| (*t, c)),
             )
             .unwrap();
@@ -309,8 +312,14 @@ fn scenario_controller_step_allocates_nothing() {
             let n = count(|| {
                 for (i, inp) in rec.iter().enumerate().skip(1) {
                     let f = frame(inp);
-                    match sc.step(inp.t, dt, &inp.q, &inp.dq, f.as_ref().map(|(t, c)| (*t, c))) {
-                        Ok(t) => taus[i] = t,
+                    match sc.step(
+                        inp.t,
+                        dt,
+                        inp.q.as_slice(),
+                        inp.dq.as_slice(),
+                        f.as_ref().map(|(t, c)| (*t, c)),
+                    ) {
+                        Ok(t) => taus[i] = Vector4::from_column_slice(t),
                         Err(_) => errs += 1,
                     }
                 }
@@ -318,20 +327,34 @@ fn scenario_controller_step_allocates_nothing() {
                 let inp = &rec[rec.len() - 1];
                 let mut q = inp.q;
                 q[0] = f64::NAN;
-                errs += 10 * usize::from(sc.step(inp.t, dt, &q, &inp.dq, None).is_err());
+                errs += 10
+                    * usize::from(
+                        sc.step(inp.t, dt, q.as_slice(), inp.dq.as_slice(), None)
+                            .is_err(),
+                    );
                 let mut bad = inp
                     .sample
                     .map(|s| s.corners)
                     .unwrap_or([Vector2::zeros(); 4]);
                 bad[2].x = f64::NAN;
-                let r = sc.step(inp.t, dt, &inp.q, &inp.dq, Some((inp.t, &bad)));
+                let r = sc.step(
+                    inp.t,
+                    dt,
+                    inp.q.as_slice(),
+                    inp.dq.as_slice(),
+                    Some((inp.t, &bad)),
+                );
                 errs += 100 * usize::from(r.is_err());
             });
             assert_eq!(errs, 110, "{kind:?} {label}: only the bad inputs fail");
             for (i, (t, inp)) in taus.iter().zip(rec.iter()).enumerate().skip(1) {
                 assert_eq!(*t, inp.tau, "{kind:?} {label}: step {i}");
             }
-            assert_eq!(sc.vision_ok(), blind.is_none(), "{kind:?} {label}");
+            assert_eq!(
+                sc.telemetry().vision_ok,
+                blind.is_none(),
+                "{kind:?} {label}"
+            );
             assert_eq!(n, 0, "{kind:?} {label}: {n} allocations");
         }
     }

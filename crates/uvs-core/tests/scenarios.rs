@@ -13,7 +13,7 @@ fn load(name: &str) -> (Scenario, String) {
     let text =
         std::fs::read_to_string(root().join(format!("python/uvs/scenarios/{name}.toml"))).unwrap();
     let s = Scenario::from_toml(&text).unwrap();
-    let file = if s.robot.variant == "seed" {
+    let file = if s.robot.urdf_name() == "gen3-seed" {
         "gen3_seed.urdf"
     } else {
         "gen3.urdf"
@@ -84,4 +84,28 @@ fn scenario_files_round_trip() {
     s.dt = 0.0;
     assert!(s.validate().is_err());
     assert!(Scenario::from_toml("name = 3").is_err());
+}
+
+/// The servo-interface refactor (one `Servo` trait, the registry, arms of any size) changed no
+/// number: the built-in scenarios reproduce the metrics of the code before it (rms to 1e-6 px;
+/// values recorded on the earlier main with `uvs.run_rust(name)`).
+#[test]
+fn builtin_metrics_match_the_pre_refactor_values() {
+    for (name, rms, max_tau) in [
+        ("leite-translation", 0.26737021979547637, 17.069100697051482),
+        ("wang-liu-circle", 0.4094885578169324, 12.816800006549002),
+        ("ibvs-baseline", 0.9592766823415316, 14.268574543865833),
+    ] {
+        let m = run_named(name).metrics;
+        assert!(
+            (m.rms_px_last - rms).abs() < 1e-6,
+            "{name}: rms {} vs {rms}",
+            m.rms_px_last
+        );
+        assert!(
+            (m.max_abs_torque - max_tau).abs() < 1e-6,
+            "{name}: max |τ| {}",
+            m.max_abs_torque
+        );
+    }
 }

@@ -147,6 +147,7 @@ fn controller_step_and_kernels_allocate_nothing() {
                 qdot: &qdot,
                 y_d: &y_d,
                 yd_dot: &yd_dot,
+                qdot_null: None,
             };
             ctl.step(&inp, 1e-3).unwrap();
             ctl.torque(&fphi, &mut tau).unwrap();

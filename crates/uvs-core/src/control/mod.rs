@@ -1,13 +1,20 @@
-//! Adaptive visual-servo controllers and the pieces they share.
+//! Visual-servo control laws and the pieces they share.
 //!
+//! * [`servo`] — the one interface every law implements ([`servo::Servo`]), its frame,
+//!   desired features and telemetry.
+//! * [`registry`] — the laws by name (`controller.kind`), each with its config and builder.
 //! * [`leite`] — Leite–Lizarralde Table 1: kinematic visual-servo law with adaptive observer and
-//!   adaptation laws, in cascade with a Slotine–Li adaptive torque law.
+//!   adaptation laws, in cascade with a Slotine–Li adaptive torque law (the reduced Gen3).
+//! * [`wang_liu`] — Wang & Liu eqs. (32)–(34) on any arm of 1–7 joints.
+//! * [`ibvs`] — the calibrated IBVS + computed-torque baseline on any arm of 1–7 joints.
 //!
 //! Each controller is a model (gains, limits; immutable) plus a state that `step` advances once
 //! per control period, allocating nothing and never panicking.
 
 pub mod ibvs;
 pub mod leite;
+pub mod registry;
+pub mod servo;
 pub mod wang_liu;
 
 use crate::dynamics::{self, Data, Model};
@@ -129,21 +136,122 @@ impl LinkPoints {
     }
 }
 
-/// A controller of image points (Wang & Liu, the IBVS baseline): one control period from the
-/// joint state, the newest camera sample `(t_capture, points)` if any, and the desired points
-/// and their velocities. Returns the saturated torques.
-pub trait PointServo {
+/// The Slotine–Li products of a [`dynamics::Model`] with any number of active joints (slices of
+/// length `dof`): `τ = Y(q, q̇, q̇_r, q̈_r) π` and `Yᵀσ` in one kinematic and one forward pass.
+pub struct ChainRegressor {
+    model: Model,
+    data: Data,
+}
+
+impl ChainRegressor {
+    pub fn new(model: Model) -> Result<Self> {
+        let data = Data::new(&model);
+        Ok(ChainRegressor { model, data })
+    }
+
+    /// The wrapped model.
+    pub fn model(&self) -> &Model {
+        &self.model
+    }
+
+    /// Number of dynamic parameters.
+    pub fn n_params(&self) -> usize {
+        self.model.parameters().len()
+    }
+
+    /// Writes `Y π` to `tau` and `Yᵀσ` to `grad`.
     #[allow(clippy::too_many_arguments)]
-    fn step_points(
+    pub fn torque_and_gradient(
         &mut self,
-        t: f64,
-        dt: f64,
-        q: &nalgebra::Vector4<f64>,
-        dq: &nalgebra::Vector4<f64>,
-        sample: Option<(f64, &[nalgebra::Vector2<f64>])>,
-        y_d: &[nalgebra::Vector2<f64>],
-        yd_dot: &[nalgebra::Vector2<f64>],
-    ) -> Result<nalgebra::Vector4<f64>>;
+        q: &[f64],
+        dq: &[f64],
+        dq_r: &[f64],
+        ddq_r: &[f64],
+        params: &[f64],
+        sigma: &[f64],
+        tau: &mut [f64],
+        grad: &mut [f64],
+    ) -> Result<()> {
+        dynamics::slotine_li_and_transpose_mul(
+            &self.model,
+            &mut self.data,
+            q,
+            dq,
+            dq_r,
+            ddq_r,
+            Some(params),
+            sigma,
+            tau,
+            grad,
+        )
+    }
+}
+
+/// Secondary task of a redundant arm (more joints than image constraints): the joint velocity
+/// `q̇₀ = −k (q − q_mid) / r²` (per joint, `q_mid` and `r` the middle and half-width of its
+/// range) that keeps the joints near the middle of their range, projected into the null space of
+/// the image Jacobian by the law. This is the gradient `−k ∇H` of `H(q) = ½ Σ ((q − q_mid)/r)²`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct NullSpaceTask {
+    pub gain: f64,
+    pub mid: [f64; crate::wang_liu::N_MAX],
+    pub half_range: [f64; crate::wang_liu::N_MAX],
+    pub n: usize,
+}
+
+impl NullSpaceTask {
+    /// From the joint limits of a model; continuous joints (infinite range) get a half-range of
+    /// π around 0.
+    pub fn from_limits(gain: f64, limits: &[dynamics::JointLimits]) -> Result<Self> {
+        let n = limits.len();
+        if n > crate::wang_liu::N_MAX || !(gain.is_finite() && gain >= 0.0) {
+            return Err(UvsError::Domain {
+                arg: "null_space_gain",
+                reason: "must be finite and non-negative (at most 7 joints)",
+            });
+        }
+        let mut mid = [0.0; crate::wang_liu::N_MAX];
+        let mut half = [1.0; crate::wang_liu::N_MAX];
+        for (i, l) in limits.iter().enumerate() {
+            if l.lower.is_finite() && l.upper.is_finite() && l.upper > l.lower {
+                mid[i] = 0.5 * (l.lower + l.upper);
+                half[i] = 0.5 * (l.upper - l.lower);
+            } else {
+                mid[i] = 0.0;
+                half[i] = std::f64::consts::PI;
+            }
+        }
+        Ok(NullSpaceTask {
+            gain,
+            mid,
+            half_range: half,
+            n,
+        })
+    }
+
+    fn check(&self, n: usize) -> Result<()> {
+        check_len("null_space", n, self.n)
+    }
+
+    /// `q̇₀(q)`, written to `out` (length n).
+    pub fn velocity(&self, q: &[f64], out: &mut [f64]) {
+        for i in 0..self.n.min(q.len()).min(out.len()) {
+            let r = self.half_range[i];
+            out[i] = -self.gain * (q[i] - self.mid[i]) / (r * r);
+        }
+    }
+}
+
+/// Clamps each torque to `±limit` (slices of equal length); returns whether any was clamped.
+pub fn saturate_slice(tau: &mut [f64], limits: &[f64]) -> bool {
+    let mut clamped = false;
+    for (t, l) in tau.iter_mut().zip(limits.iter()) {
+        if t.abs() > *l {
+            *t = t.signum() * *l;
+            clamped = true;
+        }
+    }
+    clamped
 }
 
 /// A [`SlotineLiRegressor`] over a [`dynamics::Model`] of `N` active joints, with a per-joint sign

@@ -86,6 +86,33 @@ impl PinholeCamera {
         })
     }
 
+    /// The camera of a scenario's `[camera]` table: the pose from `position`, `look_at`, `up`;
+    /// intrinsics `fx`, `fy`, `cx`, `cy` where given, else from `fov_deg` (square pixels, centred
+    /// principal point).
+    pub fn from_config(c: &super::scenario::CameraConfig) -> Result<Self> {
+        let mut cam = Self::look_at(c.position, c.look_at, c.up, c.fov_deg, c.width, c.height)?;
+        if let (Some(fx), Some(fy)) = (c.fx, c.fy) {
+            check_finite("camera.fx", &[fx, fy])?;
+            if fx <= 0.0 || fy <= 0.0 {
+                return Err(UvsError::Domain {
+                    arg: "camera.fx",
+                    reason: "focal lengths must be positive (px)",
+                });
+            }
+            cam.fx = fx;
+            cam.fy = fy;
+        }
+        if let Some(cx) = c.cx {
+            check_finite("camera.cx", &[cx])?;
+            cam.cx = cx;
+        }
+        if let Some(cy) = c.cy {
+            check_finite("camera.cy", &[cy])?;
+            cam.cy = cy;
+        }
+        Ok(cam)
+    }
+
     /// The intrinsic matrix `K`.
     pub fn k(&self) -> Matrix3<f64> {
         Matrix3::new(self.fx, 0.0, self.cx, 0.0, self.fy, self.cy, 0.0, 0.0, 1.0)

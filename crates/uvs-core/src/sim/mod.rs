@@ -2,6 +2,7 @@
 //! latency and noise, desired trajectories, scenario files and batch runs.
 
 pub mod camera;
+pub mod metrics;
 pub mod plant;
 pub mod runner;
 pub mod scenario;

@@ -14,21 +14,20 @@ pub struct Plant {
     ddq: Vec<f64>,
     damping: f64,
     target_link: usize,
-    marker_half: f64,
-    marker_z: f64,
+    marker: [Vector3<f64>; 4],
     jac: Vec<f64>,
 }
 
 impl Plant {
     /// `model`: the true arm (active joints only); `target_link`: the link carrying the marker,
-    /// a square of side `marker_side` in the link's xy-plane at height `marker_z`, centred on its
-    /// origin; `damping`: viscous joint damping (N·m·s/rad); `payload_kg`: a point mass added at
-    /// the target link's origin (not known to any controller).
+    /// whose four corners `marker` are given in that link's frame (top-left, top-right,
+    /// bottom-right, bottom-left seen from the marker's face: the order of OpenCV's ArUco
+    /// corners); `damping`: viscous joint damping (N·m·s/rad); `payload_kg`: a point mass added
+    /// at the target link's origin (not known to any controller).
     pub fn new(
         model: Model,
         target_link: &str,
-        marker_side: f64,
-        marker_z: f64,
+        marker: &[[f64; 3]; 4],
         damping: f64,
         payload_kg: f64,
         q0: &[f64],
@@ -36,11 +35,14 @@ impl Plant {
         let n = model.dof();
         check_len("q0", n, q0.len())?;
         check_finite("q0", q0)?;
-        check_finite("plant", &[marker_side, marker_z, damping, payload_kg])?;
-        if marker_side <= 0.0 || damping < 0.0 || payload_kg < 0.0 {
+        check_finite("plant", &[damping, payload_kg])?;
+        for c in marker {
+            check_finite("marker", c)?;
+        }
+        if damping < 0.0 || payload_kg < 0.0 {
             return Err(UvsError::Domain {
                 arg: "plant",
-                reason: "marker side must be positive, damping and payload non-negative",
+                reason: "damping and payload must be non-negative",
             });
         }
         let link = model.link_index(target_link)?;
@@ -57,8 +59,7 @@ impl Plant {
             ddq: vec![0.0; n],
             damping,
             target_link: link,
-            marker_half: 0.5 * marker_side,
-            marker_z,
+            marker: marker.map(Vector3::from),
             jac: vec![0.0; 3 * n],
             model,
         })
@@ -121,21 +122,11 @@ impl Plant {
         Ok(())
     }
 
-    /// Marker corners in the world, ordered (−x,+y), (+x,+y), (+x,−y), (−x,−y) in the target
-    /// link's frame: top-left, top-right, bottom-right, bottom-left seen from the face (+z)
-    /// with +y up — the order of OpenCV's ArUco corners.
+    /// Marker corners in the world, in the order they were given (top-left, top-right,
+    /// bottom-right, bottom-left seen from the face — the order of OpenCV's ArUco corners).
     pub fn marker_corners(&mut self) -> Result<[Vector3<f64>; 4]> {
         let pose = dynamics::link_pose(&self.model, &mut self.data, &self.q, self.target_link)?;
-        let h = self.marker_half;
-        let z = self.marker_z;
-        Ok([[-h, h], [h, h], [h, -h], [-h, -h]]
-            .map(|[x, y]| pose.apply_point(&Vector3::new(x, y, z))))
-    }
-
-    /// The marker centre in the world.
-    pub fn marker_centre(&mut self) -> Result<Vector3<f64>> {
-        let pose = dynamics::link_pose(&self.model, &mut self.data, &self.q, self.target_link)?;
-        Ok(pose.apply_point(&Vector3::new(0.0, 0.0, self.marker_z)))
+        Ok(self.marker.map(|c| pose.apply_point(&c)))
     }
 
     /// Pose of the target link: rotation columns and origin.

@@ -2,8 +2,10 @@
 //! and its gains, initial estimates, desired trajectory, seed). The same schema drives the Rust
 //! plant (`uvs run --plant rust`) and the PyBullet lab.
 
+use crate::control::registry::Registry;
 use crate::error::{Result, UvsError};
 use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
 
 fn default_dt() -> f64 {
     1e-3
@@ -11,22 +13,14 @@ fn default_dt() -> f64 {
 fn default_log_every() -> usize {
     10
 }
-fn default_target_link() -> String {
-    "target_link".to_string()
+fn default_base_link() -> String {
+    "base_link".to_string()
 }
 fn default_marker_side() -> f64 {
     0.10
 }
 fn default_marker_z() -> f64 {
     0.001
-}
-fn default_tau_limit() -> Vec<f64> {
-    // Gen3 URDF efforts: joints 1–4 are large actuators (39 N·m), 5–7 small (9 N·m);
-    // the reduced arm drives joints 1, 2, 4, 6.
-    vec![39.0, 39.0, 39.0, 9.0]
-}
-fn default_timeout() -> f64 {
-    0.1
 }
 
 /// A complete experiment.
@@ -48,45 +42,134 @@ pub struct Scenario {
     pub log_every: usize,
     pub robot: RobotConfig,
     pub camera: CameraConfig,
-    pub controller: ControllerConfig,
+    /// `[controller]`: `kind` names the law (see [`crate::control::registry`]); the other keys
+    /// are the law's own, checked by its entry.
+    pub controller: toml::Table,
     pub estimates: EstimatesConfig,
     pub trajectory: TrajectoryConfig,
 }
 
-/// `[robot]`.
+/// `[robot]`: the arm, the joints that move, where it starts and where the marker sits.
+///
+/// Canonical keys (what [`Scenario::normalize`] leaves): `urdf` (a built-in name such as
+/// `"gen3"`, `"gen3-seed"`, or a path, resolved by the caller to the URDF text), `base_link`,
+/// `tip_link` (the link that carries the marker), `active_joints`, `locked` (every other movable
+/// joint, with its value), `initial_q` (URDF convention, one per active joint), the marker pose
+/// on the tip link (`marker_side`, `marker_offset`, `marker_rpy`) and an optional `tau_limit`
+/// override of the URDF efforts. The keys of earlier versions keep their meaning and are folded
+/// into these: `variant` (`"kinova"` → `urdf = "gen3"`, `"seed"` → `"gen3-seed"`),
+/// `initial_theta` (the Leite–Lizarralde angles of the reduced Gen3, mapped by
+/// [`crate::gen3::seed_to_urdf`]), `target_link` (= `tip_link`) and `marker_z`
+/// (= `marker_offset[2]`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RobotConfig {
-    /// `"kinova"` (the published Gen3) or `"seed"` (Leite–Lizarralde Table 2 kinematics).
-    pub variant: String,
-    /// Extra point mass at the target (kg), unknown to the controllers.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub urdf: Option<String>,
+    #[serde(default = "default_base_link")]
+    pub base_link: String,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tip_link: Option<String>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub active_joints: Option<Vec<String>>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub locked: Option<BTreeMap<String, f64>>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub initial_q: Option<Vec<f64>>,
+    /// Extra point mass at the tip link's origin (kg), unknown to the controllers.
     #[serde(default)]
     pub payload_kg: f64,
-    /// Initial configuration in the seed's convention, `[θ1, θ2, θ4, θ6]` (rad).
-    pub initial_theta: [f64; 4],
     /// Viscous joint damping of the plant (N·m·s/rad).
     #[serde(default)]
     pub damping: f64,
-    /// Torque saturation of the active joints (N·m).
-    #[serde(default = "default_tau_limit")]
-    pub tau_limit: Vec<f64>,
-    #[serde(default = "default_target_link")]
-    pub target_link: String,
-    /// Side of the marker's square (m) and its height above the target link's origin.
+    /// Torque saturation of the active joints (N·m); default: the URDF efforts.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tau_limit: Option<Vec<f64>>,
+    /// Side of the marker's square (m).
     #[serde(default = "default_marker_side")]
     pub marker_side: f64,
-    #[serde(default = "default_marker_z")]
-    pub marker_z: f64,
+    /// Marker centre in the tip link's frame (m); default `[0, 0, 0.001]`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub marker_offset: Option<[f64; 3]>,
+    /// Marker orientation on the tip link (roll, pitch, yaw as in URDF origins, rad); the marker
+    /// lies in the rotated frame's xy-plane, its normal along the rotated z.
+    #[serde(default)]
+    pub marker_rpy: [f64; 3],
+    /// Earlier key: `"kinova"` or `"seed"` (folded into `urdf`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub variant: Option<String>,
+    /// Earlier key: `[θ1, θ2, θ4, θ6]` of the reduced Gen3 (folded into `initial_q`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub initial_theta: Option<[f64; 4]>,
+    /// Earlier key (folded into `tip_link`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub target_link: Option<String>,
+    /// Earlier key (folded into `marker_offset`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub marker_z: Option<f64>,
 }
 
-/// `[camera]`: a fixed pinhole camera.
+impl RobotConfig {
+    /// The tip link (after [`Scenario::normalize`]).
+    pub fn tip(&self) -> &str {
+        self.tip_link.as_deref().unwrap_or("target_link")
+    }
+    /// The URDF name or path (after [`Scenario::normalize`]).
+    pub fn urdf_name(&self) -> &str {
+        self.urdf.as_deref().unwrap_or("gen3")
+    }
+    /// The active joints (empty before [`Scenario::normalize`] when not given).
+    pub fn active(&self) -> Vec<&str> {
+        self.active_joints
+            .as_ref()
+            .map(|v| v.iter().map(String::as_str).collect())
+            .unwrap_or_default()
+    }
+    /// The locked joints and their values.
+    pub fn locked_pairs(&self) -> Vec<(&str, f64)> {
+        self.locked
+            .as_ref()
+            .map(|m| m.iter().map(|(k, v)| (k.as_str(), *v)).collect())
+            .unwrap_or_default()
+    }
+    /// The marker's four corners in the tip link's frame (top-left, top-right, bottom-right,
+    /// bottom-left as seen looking at the marker's face), and its centre.
+    pub fn marker_corners_local(&self) -> ([[f64; 3]; 4], [f64; 3]) {
+        let h = 0.5 * self.marker_side;
+        let o = self.marker_offset.unwrap_or([0.0, 0.0, default_marker_z()]);
+        let [r, p, y] = self.marker_rpy;
+        let rot = nalgebra::Rotation3::from_euler_angles(r, p, y);
+        let c = |x: f64, yv: f64| {
+            let v = rot * nalgebra::Vector3::new(x, yv, 0.0);
+            [v.x + o[0], v.y + o[1], v.z + o[2]]
+        };
+        ([c(-h, h), c(h, h), c(h, -h), c(-h, -h)], o)
+    }
+}
+
+/// Whether a `urdf` value names one of the shipped Gen3 URDFs.
+pub fn is_gen3(urdf: &str) -> bool {
+    matches!(urdf, "gen3" | "gen3-seed")
+}
+
+/// `[camera]`: a fixed pinhole camera. Intrinsics: `fx`, `fy`, `cx`, `cy` (px) when given, else
+/// square pixels from the vertical `fov_deg` with the principal point at the image centre.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct CameraConfig {
     pub position: [f64; 3],
     pub look_at: [f64; 3],
     pub up: [f64; 3],
+    #[serde(default = "default_fov")]
     pub fov_deg: f64,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fx: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fy: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cx: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cy: Option<f64>,
     pub width: u32,
     pub height: u32,
     pub rate_hz: f64,
@@ -96,84 +179,8 @@ pub struct CameraConfig {
     pub noise_px: f64,
 }
 
-/// `[controller]`, selected by `kind`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
-pub enum ControllerConfig {
-    Leite(LeiteConfig),
-    WangLiu(WangLiuConfig),
-    Ibvs(IbvsConfig),
-}
-
-/// Gains of the Leite–Lizarralde controller (Table 1).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct LeiteConfig {
-    /// `"+z"` or `"-z"`: the camera convention the controller assumes.
-    pub optical_axis: String,
-    pub k_xy: f64,
-    pub k_a: f64,
-    pub k_o: f64,
-    pub gamma_perp: f64,
-    pub gamma_z: f64,
-    pub gamma_d: f64,
-    pub k_d: [f64; 4],
-    pub ref_filter_tau: f64,
-    pub pinv_eps: f64,
-    pub pinv_lambda_max: f64,
-    /// Null-space pitch task gain (0 disables it) and the held pitch (rad).
-    pub pitch_gain: f64,
-    #[serde(default)]
-    pub pitch_d: f64,
-    #[serde(default = "default_timeout")]
-    pub sample_timeout: f64,
-}
-
-/// Gains of the Wang & Liu controller (eqs. 11, 26–27, 32–34).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct WangLiuConfig {
-    /// Feature points: 1 (the marker centre) or 4 (its corners).
-    pub points: usize,
-    pub lambda: f64,
-    pub k1: [f64; 4],
-    pub k2: f64,
-    pub k3: f64,
-    /// Γ of eq. (32) is `gamma · diag(scale)`, the scale making every parameter's rate
-    /// commensurate (see `docs/theory.md`).
-    pub gamma: f64,
-    pub b1: f64,
-    pub b2: f64,
-    /// K4 of eq. (33) (scalar times identity).
-    pub k4: f64,
-    pub qddot_r_tau: f64,
-    /// `"implementable"` or `"printed"` form of eq. (32).
-    #[serde(default = "default_law")]
-    pub law: String,
-    /// Image-velocity tracker memory ξ of the fading-memory α–β filter.
-    #[serde(default = "default_xi")]
-    pub velocity_xi: f64,
-    #[serde(default = "default_timeout")]
-    pub sample_timeout: f64,
-}
-fn default_law() -> String {
-    "implementable".to_string()
-}
-fn default_xi() -> f64 {
-    0.6
-}
-
-/// Gains of the calibrated IBVS baseline (joint-space IBVS + computed torque).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct IbvsConfig {
-    pub points: usize,
-    pub lambda: f64,
-    pub k_v: [f64; 4],
-    pub ref_filter_tau: f64,
-    pub damping: f64,
-    #[serde(default = "default_timeout")]
-    pub sample_timeout: f64,
+fn default_fov() -> f64 {
+    50.0
 }
 
 /// `[estimates]`: how wrong the controller's initial knowledge is.
@@ -226,12 +233,19 @@ pub enum TrajectoryConfig {
 }
 
 impl Scenario {
-    /// Parses and validates a TOML document.
+    /// Parses a TOML document, folds the earlier keys into the canonical ones and validates it
+    /// against the built-in laws.
     pub fn from_toml(text: &str) -> Result<Scenario> {
         let s: Scenario =
             toml::from_str(text).map_err(|e| UvsError::Model(format!("scenario: {e}")))?;
-        s.validate()?;
-        Ok(s)
+        s.normalized(&Registry::builtin())
+    }
+
+    /// Parses a JSON document (the form the Python layer sends), normalised and validated.
+    pub fn from_json(text: &str) -> Result<Scenario> {
+        let s: Scenario =
+            serde_json::from_str(text).map_err(|e| UvsError::Model(format!("scenario: {e}")))?;
+        s.normalized(&Registry::builtin())
     }
 
     /// The scenario as TOML.
@@ -239,29 +253,146 @@ impl Scenario {
         toml::to_string(self).map_err(|e| UvsError::Model(format!("scenario: {e}")))
     }
 
-    /// Checks ranges that the types cannot express.
+    /// The scenario as JSON.
+    pub fn to_json(&self) -> Result<String> {
+        serde_json::to_string(self).map_err(|e| UvsError::Model(format!("scenario: {e}")))
+    }
+
+    /// The law named by `controller.kind`.
+    pub fn controller_kind(&self) -> &str {
+        self.controller
+            .get("kind")
+            .and_then(|v| v.as_str())
+            .unwrap_or("")
+    }
+
+    /// The canonical form: earlier `[robot]` keys folded into the current ones (see
+    /// [`RobotConfig`]), the reduced Gen3's joints filled in for the shipped Gen3 URDFs, the
+    /// `[controller]` section normalised by its law; then [`Scenario::validate_with`].
+    pub fn normalized(mut self, registry: &Registry) -> Result<Scenario> {
+        let bad = |what: String| Err(UvsError::Model(format!("scenario: {what}")));
+        let r = &mut self.robot;
+        if let Some(v) = r.variant.take() {
+            let name = match v.as_str() {
+                "kinova" => "gen3",
+                "seed" => "gen3-seed",
+                _ => {
+                    return bad(format!(
+                        "robot.variant must be \"kinova\" or \"seed\", got {v:?}"
+                    ))
+                }
+            };
+            if r.urdf.as_deref().is_some_and(|u| u != name) {
+                return bad("robot.variant and robot.urdf disagree".into());
+            }
+            r.urdf = Some(name.into());
+        }
+        let urdf = r.urdf.get_or_insert_with(|| "gen3".into()).clone();
+        if let Some(t) = r.target_link.take() {
+            if r.tip_link.as_deref().is_some_and(|l| l != t) {
+                return bad("robot.target_link and robot.tip_link disagree".into());
+            }
+            r.tip_link = Some(t);
+        }
+        if let Some(z) = r.marker_z.take() {
+            if r.marker_offset.is_some() {
+                return bad("give robot.marker_offset or robot.marker_z, not both".into());
+            }
+            r.marker_offset = Some([0.0, 0.0, z]);
+        }
+        r.marker_offset
+            .get_or_insert([0.0, 0.0, default_marker_z()]);
+        if is_gen3(&urdf) {
+            r.tip_link.get_or_insert_with(|| "target_link".into());
+            if r.active_joints.is_none() {
+                r.active_joints = Some(REDUCED_GEN3_ACTIVE.iter().map(|s| s.to_string()).collect());
+                if r.locked.is_none() {
+                    r.locked = Some(
+                        REDUCED_GEN3_LOCKED
+                            .iter()
+                            .map(|(k, v)| (k.to_string(), *v))
+                            .collect(),
+                    );
+                }
+            }
+        } else if r.tip_link.is_none() {
+            return bad("robot.tip_link: required for a URDF other than the shipped Gen3".into());
+        }
+        r.locked.get_or_insert_with(BTreeMap::new);
+        if let Some(th) = r.initial_theta.take() {
+            if r.initial_q.is_some() {
+                return bad("give robot.initial_q or robot.initial_theta, not both".into());
+            }
+            let reduced = r
+                .active_joints
+                .as_ref()
+                .is_some_and(|a| a.iter().map(String::as_str).eq(REDUCED_GEN3_ACTIVE));
+            if !(is_gen3(&urdf) && reduced) {
+                return bad(
+                    "robot.initial_theta (the seed's angles) applies only to the reduced Gen3; \
+                     use robot.initial_q"
+                        .into(),
+                );
+            }
+            r.initial_q = Some(crate::gen3::seed_to_urdf(&th).to_vec());
+        }
+        if r.initial_q.is_none() {
+            return bad("robot.initial_q: required (one angle per active joint)".into());
+        }
+        let kind = self.controller_kind().to_string();
+        if kind.is_empty() {
+            return bad(format!(
+                "controller.kind: required; one of {}",
+                registry.kinds().join(", ")
+            ));
+        }
+        self.controller = (registry.get(&kind)?.normalize)(&self.controller)?;
+        self.validate()?;
+        Ok(self)
+    }
+
+    /// Checks ranges that the types cannot express (of a normalised scenario).
     pub fn validate(&self) -> Result<()> {
         let bad = |what: &str| Err(UvsError::Model(format!("scenario: {what}")));
         if !(self.duration_s.is_finite() && self.duration_s > 0.0) {
             return bad("duration_s must be positive");
         }
-        if !(self.dt.is_finite() && self.dt > 0.0 && self.dt <= 0.01) {
-            return bad("dt must be in (0, 0.01]");
+        if !(self.dt.is_finite() && (DT_MIN..=DT_MAX).contains(&self.dt)) {
+            return bad("dt must be in [0.0001, 0.05] s");
         }
         if self.log_every == 0 {
             return bad("log_every must be at least 1");
         }
-        if !matches!(self.robot.variant.as_str(), "kinova" | "seed") {
-            return bad("robot.variant must be \"kinova\" or \"seed\"");
+        let r = &self.robot;
+        let n = r.active_joints.as_ref().map_or(0, Vec::len);
+        if n == 0 || n > crate::wang_liu::N_MAX {
+            return bad("robot.active_joints must name 1 to 7 joints");
         }
-        if self.robot.tau_limit.len() != 4
-            || self
-                .robot
-                .tau_limit
-                .iter()
-                .any(|t| !(t.is_finite() && *t > 0.0))
+        match &r.initial_q {
+            Some(q) if q.len() == n && q.iter().all(|v| v.is_finite()) => {}
+            _ => return bad("robot.initial_q must hold one finite angle per active joint"),
+        }
+        if let Some(t) = &r.tau_limit {
+            if t.len() != n || t.iter().any(|t| !(t.is_finite() && *t > 0.0)) {
+                return bad("robot.tau_limit must hold one positive torque per active joint");
+            }
+        }
+        if r.locked_pairs().iter().any(|(_, v)| !v.is_finite()) {
+            return bad("robot.locked values must be finite");
+        }
+        if !(r.marker_side.is_finite() && r.marker_side > 0.0) {
+            return bad("robot.marker_side must be positive");
+        }
+        let finite3 = |v: &[f64; 3]| v.iter().all(|x| x.is_finite());
+        if !(r.marker_offset.as_ref().is_none_or(finite3) && finite3(&r.marker_rpy)) {
+            return bad("robot.marker_offset and robot.marker_rpy must be finite");
+        }
+        if !(r.payload_kg.is_finite()
+            && r.payload_kg >= 0.0
+            && r.damping.is_finite()
+            && r.damping >= 0.0)
         {
-            return bad("robot.tau_limit must hold 4 positive torques");
+            return bad("robot.payload_kg and robot.damping must be non-negative");
         }
         let c = &self.camera;
         if !(c.rate_hz > 0.0
@@ -274,6 +405,19 @@ impl Scenario {
                 "camera: rate_hz and fov_deg must be positive, latency_s and noise_px non-negative",
             );
         }
+        for (name, v) in [("fx", c.fx), ("fy", c.fy)] {
+            if v.is_some_and(|v| !(v.is_finite() && v > 0.0)) {
+                return bad(&format!("camera.{name} must be positive (px)"));
+            }
+        }
+        for (name, v) in [("cx", c.cx), ("cy", c.cy)] {
+            if v.is_some_and(|v| !v.is_finite()) {
+                return bad(&format!("camera.{name} must be finite (px)"));
+            }
+        }
+        if c.fx.is_some() != c.fy.is_some() {
+            return bad("camera: give both fx and fy (or neither)");
+        }
         let e = &self.estimates;
         if !(e.camera_error.is_finite()
             && e.camera_error > -1.0
@@ -282,22 +426,16 @@ impl Scenario {
         {
             return bad("estimates: relative errors must be greater than -1");
         }
-        match &self.controller {
-            ControllerConfig::Leite(l) if !matches!(l.optical_axis.as_str(), "+z" | "-z") => {
-                bad("controller.optical_axis must be \"+z\" or \"-z\"")
-            }
-            ControllerConfig::WangLiu(w) if !matches!(w.points, 1 | 4) => {
-                bad("controller.points must be 1 or 4")
-            }
-            ControllerConfig::WangLiu(w)
-                if !matches!(w.law.as_str(), "implementable" | "printed") =>
-            {
-                bad("controller.law must be \"implementable\" or \"printed\"")
-            }
-            ControllerConfig::Ibvs(i) if !matches!(i.points, 1 | 4) => {
-                bad("controller.points must be 1 or 4")
-            }
-            _ => Ok(()),
-        }
+        Ok(())
     }
 }
+
+/// Smallest and largest control period (s).
+pub const DT_MIN: f64 = 1e-4;
+pub const DT_MAX: f64 = 0.05;
+
+/// The reduced Gen3 of both papers: the active joints and the locked ones (URDF names and
+/// values for the seed's θ3 = θ5 = θ7 = 0).
+pub const REDUCED_GEN3_ACTIVE: [&str; 4] = ["joint_1", "joint_2", "joint_4", "joint_6"];
+pub const REDUCED_GEN3_LOCKED: [(&str, f64); 3] =
+    [("joint_3", 0.0), ("joint_5", 0.0), ("joint_7", 0.0)];

@@ -165,6 +165,10 @@ pub struct StepInput<'a> {
     pub y_d: &'a [Vector2<f64>],
     /// Desired image velocities ẏ_id.
     pub yd_dot: &'a [Vector2<f64>],
+    /// Optional secondary joint velocity `q̇₀` (length n) for a redundant arm, added to eq. (15)
+    /// through the null-space projector: `q̇_r = Q̂⁺z_r + (I − Q̂⁺Q̂) q̇₀`. It changes nothing in
+    /// the image (`Q̂(I − Q̂⁺Q̂) = 0`), so the Lyapunov argument of (38)–(43) is unchanged.
+    pub qdot_null: Option<&'a [f64]>,
 }
 
 /// Preallocated workspace and last outputs.
@@ -217,6 +221,19 @@ impl WangLiuData {
             has_prev: false,
         }
     }
+}
+
+/// `(I − Q̂⁺Q̂) z` for a factored pseudo-inverse (zero when Q̂ has full column rank).
+pub fn null_space_projection(pinv: &Pinv, q: &QMatrix, dims: Dims, z: &JointVector) -> JointVector {
+    let mut qz = ImageVector::zeros();
+    for r in 0..dims.rows() {
+        let mut acc = 0.0;
+        for c in 0..dims.n() {
+            acc += q[(r, c)] * z[c];
+        }
+        qz[r] = acc;
+    }
+    z - pinv.solve(q, &qz)
 }
 
 /// The Wang & Liu kinematic/vision controller (state θ̂ and the q̈_r filter).
@@ -310,6 +327,13 @@ impl WangLiu {
         combined_matrix_q(&th, m34, inp.y, inp.jacobians, dims, &mut d.q_hat)?;
         d.pinv.factor(&d.q_hat, dims, &self.model.pinv)?;
         d.qdot_r = d.pinv.solve(&d.q_hat, &d.z_r);
+        if let Some(z0) = inp.qdot_null {
+            check_len("qdot_null", n, z0.len())?;
+            check_finite("qdot_null", z0)?;
+            let mut z = JointVector::zeros();
+            z.as_mut_slice()[..n].copy_from_slice(z0);
+            d.qdot_r += null_space_projection(&d.pinv, &d.q_hat, dims, &z);
+        }
         d.s_q = d.qdot - d.qdot_r;
 
         // q̈_r: dirty derivative of q̇_r (backward Euler of s/(τ s + 1)).

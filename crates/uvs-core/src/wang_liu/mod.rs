@@ -32,7 +32,9 @@ mod sim_tests;
 #[cfg(test)]
 mod tests;
 
-pub use controller::{AdaptiveLaw, StepInput, WangLiu, WangLiuData, WangLiuGains, WangLiuModel};
+pub use controller::{
+    null_space_projection, AdaptiveLaw, StepInput, WangLiu, WangLiuData, WangLiuGains, WangLiuModel,
+};
 pub use kernels::*;
 pub use pinv::{Pinv, PinvConfig};
 pub use potential::PotentialParams;

@@ -173,6 +173,7 @@ fn closed_loop_tracks_the_seed_circle_with_one_point() {
             qdot: &qd,
             y_d: &[yd(t)],
             yd_dot: &[yd_dot(t)],
+            qdot_null: None,
         };
         ctl.step(&inp, dt).unwrap();
         // H = I, C = 0, g = 0: F(q, q̇, q̇_r, q̈_r) φ = q̈_r.
@@ -331,6 +332,7 @@ fn closed_loop_identifies_the_camera_with_four_points() {
             qdot: &qd,
             y_d: &y_d,
             yd_dot: &yd_dot,
+            qdot_null: None,
         };
         ctl.step(&inp, dt).unwrap();
         let err = (0..4).map(|i| (y[i] - y_d[i]).norm()).fold(0.0, f64::max);

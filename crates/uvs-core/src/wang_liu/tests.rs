@@ -601,6 +601,7 @@ fn controller_rate_cancels_the_regression_terms_of_vdot() {
                 qdot: &s.qdot.as_slice()[..n],
                 y_d: &s.y_d,
                 yd_dot: &s.yd_dot,
+                qdot_null: None,
             };
             if c.step(&inp, 1e-3).is_err() || c.pinv_state().1 > 0.0 {
                 continue;
@@ -682,6 +683,7 @@ fn controller_rejects_bad_input_without_changing_state() {
         qdot: &qd,
         y_d: &s.y_d,
         yd_dot: &s.yd_dot,
+        qdot_null: None,
     };
     let th0 = *c.theta_hat();
     let short = [qd[0], qd[1]];
@@ -772,6 +774,7 @@ fn qddot_r_is_the_filtered_derivative_of_qdot_r() {
             qdot: &qd,
             y_d: &s.y_d,
             yd_dot: &ydd,
+            qdot_null: None,
         };
         c.step(&inp, dt).unwrap();
         if step == 399 {

@@ -8,45 +8,52 @@
 //! tracker of [`crate::wang_liu::velocity`], extrapolated to the current time (which also
 //! compensates the camera latency to first order).
 
-use super::{saturate, LinkPoints, ModelRegressor, SlotineLiRegressor};
+pub mod config;
+
+use super::{saturate_slice, ChainRegressor, LinkPoints, NullSpaceTask};
 use crate::dynamics::{self, Model};
 use crate::error::{check_finite, check_len, Result, UvsError};
 use crate::wang_liu::{
-    lyapunov_v, ImageVelocityEstimator, PointJacobian, StepInput, Theta, WangLiu, K_MAX,
+    lyapunov_v, ImageVelocityEstimator, JointVector, PointJacobian, StepInput, Theta, WangLiu,
+    K_MAX, N_MAX,
 };
-use nalgebra::{SVector, Vector2, Vector3, Vector4};
+use nalgebra::{Vector2, Vector3};
 
 /// The outputs of the last step, for logs and dashboards.
 #[derive(Debug, Clone, PartialEq)]
 pub struct WangLiuStatus {
     pub vision_ok: bool,
-    pub tau: Vector4<f64>,
+    /// Last torques (first n used).
+    pub tau: JointVector,
     pub saturated: bool,
     pub sample_time: f64,
 }
 
-/// Wang & Liu eqs. (32)–(34) on a 4-joint arm.
+/// Wang & Liu eqs. (32)–(34) on an arm of 1 to 7 active joints.
 pub struct WangLiuController {
     wl: WangLiu,
-    regressor: ModelRegressor<4>,
+    regressor: ChainRegressor,
     points: LinkPoints,
     k: usize,
+    n: usize,
+    null_space: Option<NullSpaceTask>,
     phi_hat: Vec<f64>,
     grad: Vec<f64>,
     dphi: Vec<f64>,
     k4v: Vec<f64>,
     k4: f64,
-    k1: Vector4<f64>,
-    tau_limit: Vector4<f64>,
+    k1: JointVector,
+    tau_limit: JointVector,
     timeout: f64,
     velocity: ImageVelocityEstimator,
     status: WangLiuStatus,
 }
 
 impl WangLiuController {
-    /// `wl`: the kinematic controller (k points, n = 4); `model`: the arm's kinematic/dynamic
-    /// structure (its parameters are not used — `phi0` is the initial estimate); `link` and
-    /// `points`: where the feature points sit (link frame).
+    /// `wl`: the kinematic controller (k points, n joints); `model`: the arm's kinematic/dynamic
+    /// structure with n active joints (its parameters are not used — `phi0` is the initial
+    /// estimate); `link` and `points`: where the feature points sit (link frame); `tau_limit`:
+    /// n torque limits; `null_space`: the optional secondary task of a redundant arm.
     #[allow(clippy::too_many_arguments)]
     pub fn new(
         wl: WangLiu,
@@ -55,12 +62,24 @@ impl WangLiuController {
         points: &[[f64; 3]],
         phi0: &[f64],
         k4: f64,
-        tau_limit: Vector4<f64>,
+        tau_limit: &[f64],
         timeout: f64,
         velocity: ImageVelocityEstimator,
+        null_space: Option<NullSpaceTask>,
     ) -> Result<Self> {
         let dims = wl.model().dims;
-        check_len("model.dof", 4, dims.n())?;
+        let n = dims.n();
+        check_len("model.dof", n, model.dof())?;
+        check_len("tau_limit", n, tau_limit.len())?;
+        if tau_limit.iter().any(|t| !(t.is_finite() && *t > 0.0)) {
+            return Err(UvsError::Domain {
+                arg: "tau_limit",
+                reason: "torque limits must be positive",
+            });
+        }
+        if let Some(ns) = &null_space {
+            ns.check(n)?;
+        }
         check_len("points", dims.k(), points.len())?;
         check_len("phi0", model.parameters().len(), phi0.len())?;
         check_finite("phi0", phi0)?;
@@ -70,26 +89,30 @@ impl WangLiuController {
                 reason: "K4 and the sample timeout must be positive",
             });
         }
-        let k1 = Vector4::from_iterator(wl.model().gains.k1.iter().take(4).copied());
-        let regressor = ModelRegressor::new(model.clone(), SVector::<f64, 4>::repeat(1.0))?;
+        let k1 = wl.model().gains.k1;
+        let regressor = ChainRegressor::new(model.clone())?;
         let points = LinkPoints::new(model, link, points)?;
+        let mut lim = JointVector::zeros();
+        lim.as_mut_slice()[..n].copy_from_slice(tau_limit);
         Ok(WangLiuController {
             wl,
             regressor,
             points,
             k: dims.k(),
+            n,
+            null_space,
             phi_hat: phi0.to_vec(),
             grad: vec![0.0; phi0.len()],
             dphi: vec![0.0; phi0.len()],
             k4v: vec![k4; phi0.len()],
             k4,
             k1,
-            tau_limit,
+            tau_limit: lim,
             timeout,
             velocity,
             status: WangLiuStatus {
                 vision_ok: false,
-                tau: Vector4::zeros(),
+                tau: JointVector::zeros(),
                 saturated: false,
                 sample_time: f64::NEG_INFINITY,
             },
@@ -101,16 +124,13 @@ impl WangLiuController {
     }
     /// Wang & Liu eq. (38), `V = ½(s_qᵀH(q)s_q + ΔθᵀΓΔθ + ΔφᵀK4Δφ)`, for a known truth
     /// (simulation): `H(q)` from the model, `Δθ = θ̂ − θ`, `Δφ = φ̂ − φ`. Allocation-free.
-    pub fn lyapunov(
-        &mut self,
-        q: &Vector4<f64>,
-        theta_true: &Theta,
-        phi_true: &[f64],
-    ) -> Result<f64> {
+    pub fn lyapunov(&mut self, q: &[f64], theta_true: &Theta, phi_true: &[f64]) -> Result<f64> {
+        let n = self.n;
+        check_len("q", n, q.len())?;
         check_len("phi_true", self.phi_hat.len(), phi_true.len())?;
-        let mut h = [0.0; 16];
+        let mut h = [0.0; N_MAX * N_MAX];
         let (kin, data) = self.points.model_and_data();
-        dynamics::mass_matrix(kin, data, q.as_slice(), &mut h)?;
+        dynamics::mass_matrix(kin, data, q, &mut h[..n * n])?;
         for ((d, a), b) in self
             .dphi
             .iter_mut()
@@ -121,8 +141,8 @@ impl WangLiuController {
         }
         let dtheta = self.wl.theta_hat() - theta_true;
         lyapunov_v(
-            &h,
-            &self.wl.s_q()[..4],
+            &h[..n * n],
+            self.wl.s_q(),
             &dtheta,
             &self.wl.model().gains.gamma,
             &self.dphi,
@@ -137,23 +157,32 @@ impl WangLiuController {
         &self.status
     }
 
-    /// One period: `sample` is a new camera measurement `(t_capture, points)` (k image points in
-    /// the order of the feature points), `y_d`/`yd_dot` the desired points. Without a sample
-    /// younger than the timeout the arm holds still (`q̇_r = 0`, adaptation frozen).
+    /// Number of active joints.
+    pub fn dof(&self) -> usize {
+        self.n
+    }
+
+    /// One period: `q`, `dq` of the n active joints; `sample` is a new camera measurement
+    /// `(t_capture, points)` (k image points in the order of the feature points), `y_d`/`yd_dot`
+    /// the desired points. Without a sample younger than the timeout the arm holds still
+    /// (`q̇_r = 0`, adaptation frozen). Returns the saturated torques (first n entries).
     #[allow(clippy::too_many_arguments)]
     pub fn step(
         &mut self,
         t: f64,
         dt: f64,
-        q: &Vector4<f64>,
-        dq: &Vector4<f64>,
+        q: &[f64],
+        dq: &[f64],
         sample: Option<(f64, &[Vector2<f64>])>,
         y_d: &[Vector2<f64>],
         yd_dot: &[Vector2<f64>],
-    ) -> Result<Vector4<f64>> {
+    ) -> Result<JointVector> {
+        let n = self.n;
         check_finite("t", &[t, dt])?;
-        check_finite("q", q.as_slice())?;
-        check_finite("dq", dq.as_slice())?;
+        check_len("q", n, q.len())?;
+        check_len("dq", n, dq.len())?;
+        check_finite("q", q)?;
+        check_finite("dq", dq)?;
         let k = self.k;
         if let Some((ts, pts)) = sample {
             check_len("sample", k, pts.len())?;
@@ -168,80 +197,72 @@ impl WangLiuController {
                 .velocity
                 .estimate(t, &mut y[..k], &mut ydot[..k])
                 .is_ok();
-        let mut tau = Vector4::zeros();
+        let mut tau = JointVector::zeros();
         if vision_ok {
             let mut x = [Vector3::zeros(); K_MAX];
             let mut jacs = [PointJacobian::zeros(); K_MAX];
-            self.points
-                .evaluate(q.as_slice(), &mut x[..k], &mut jacs[..k])?;
+            self.points.evaluate(q, &mut x[..k], &mut jacs[..k])?;
+            let mut q_null = JointVector::zeros();
+            if let Some(ns) = &self.null_space {
+                ns.velocity(q, &mut q_null.as_mut_slice()[..n]);
+            }
             let inp = StepInput {
                 x: &x[..k],
                 jacobians: &jacs[..k],
                 y: &y[..k],
                 y_dot: &ydot[..k],
-                qdot: dq.as_slice(),
+                qdot: dq,
                 y_d,
                 yd_dot,
+                qdot_null: self.null_space.as_ref().map(|_| &q_null.as_slice()[..n]),
             };
             self.wl.step(&inp, dt)?;
-            let dq_r = Vector4::from_column_slice(&self.wl.qdot_r()[..4]);
-            let ddq_r = Vector4::from_column_slice(&self.wl.qddot_r()[..4]);
-            let s_q = Vector4::from_column_slice(&self.wl.s_q()[..4]);
-            let mut f_phi = Vector4::zeros();
+            let mut f_phi = JointVector::zeros();
             self.regressor.torque_and_gradient(
                 q,
                 dq,
-                &dq_r,
-                &ddq_r,
+                self.wl.qdot_r(),
+                self.wl.qddot_r(),
                 &self.phi_hat,
-                &s_q,
-                &mut f_phi,
+                self.wl.s_q(),
+                &mut f_phi.as_mut_slice()[..n],
                 &mut self.grad,
             )?;
-            self.wl.torque(f_phi.as_slice(), tau.as_mut_slice())?;
+            self.wl
+                .torque(&f_phi.as_slice()[..n], &mut tau.as_mut_slice()[..n])?;
             for (p, g) in self.phi_hat.iter_mut().zip(self.grad.iter()) {
                 *p -= dt * g / self.k4;
             }
         } else {
             // Hold: τ = F(q, q̇, 0, 0) φ̂ − K1 q̇ (gravity and Coriolis compensation plus damping).
-            let zero = Vector4::zeros();
-            let mut f_phi = Vector4::zeros();
+            let zero = [0.0; N_MAX];
+            let mut f_phi = JointVector::zeros();
             self.regressor.torque_and_gradient(
                 q,
                 dq,
-                &zero,
-                &zero,
+                &zero[..n],
+                &zero[..n],
                 &self.phi_hat,
                 dq,
-                &mut f_phi,
+                &mut f_phi.as_mut_slice()[..n],
                 &mut self.grad,
             )?;
-            tau = f_phi - self.k1.component_mul(dq);
+            for j in 0..n {
+                tau[j] = f_phi[j] - self.k1[j] * dq[j];
+            }
         }
         if tau.iter().any(|v| !v.is_finite()) {
             return Err(UvsError::Singular {
                 what: "Wang-Liu torque is not finite",
             });
         }
-        let saturated = saturate(&mut tau, &self.tau_limit);
+        let saturated = saturate_slice(
+            &mut tau.as_mut_slice()[..n],
+            &self.tau_limit.as_slice()[..n],
+        );
         self.status.vision_ok = vision_ok;
         self.status.tau = tau;
         self.status.saturated = saturated;
         Ok(tau)
-    }
-}
-
-impl super::PointServo for WangLiuController {
-    fn step_points(
-        &mut self,
-        t: f64,
-        dt: f64,
-        q: &Vector4<f64>,
-        dq: &Vector4<f64>,
-        sample: Option<(f64, &[Vector2<f64>])>,
-        y_d: &[Vector2<f64>],
-        yd_dot: &[Vector2<f64>],
-    ) -> Result<Vector4<f64>> {
-        self.step(t, dt, q, dq, sample, y_d, yd_dot)
     }
 }

@@ -8,19 +8,25 @@
 //! `q̈_r` is the derivative of a first-order filter on `q̇_r`, and
 //! `τ = M(q)(q̈_r − K_v s) + C(q, q̇) q̇ + g(q)` with `s = q̇ − q̇_r` and the nominal parameters.
 
-use super::{saturate, LinkPoints};
+pub mod config;
+
+use super::{saturate_slice, LinkPoints, NullSpaceTask};
 use crate::dynamics::{self, Model};
 use crate::error::{check_finite, check_len, Result, UvsError};
-use crate::wang_liu::{Dims, ImageVector, Pinv, PinvConfig, PointJacobian, QMatrix, K_MAX};
-use nalgebra::{Matrix3x4, Vector2, Vector3, Vector4};
+use crate::wang_liu::{
+    null_space_projection, Dims, ImageVector, JointVector, Pinv, PinvConfig, PointJacobian,
+    QMatrix, K_MAX,
+};
+use nalgebra::{Matrix3x4, Vector2, Vector3};
 
-/// IBVS + computed-torque controller on a 4-joint arm.
+/// IBVS + computed-torque controller on an arm of 1 to 7 active joints.
 pub struct IbvsController {
     m: Matrix3x4<f64>,
     lambda: f64,
-    k_v: Vector4<f64>,
+    k_v: JointVector,
     filter_tau: f64,
-    tau_limit: Vector4<f64>,
+    tau_limit: JointVector,
+    null_space: Option<NullSpaceTask>,
     timeout: f64,
     pinv_cfg: PinvConfig,
     points: LinkPoints,
@@ -29,12 +35,15 @@ pub struct IbvsController {
     pinv: Pinv,
     y: [Vector2<f64>; K_MAX],
     sample_time: f64,
-    dq_r: Vector4<f64>,
+    dq_r: JointVector,
     vision_ok: bool,
+    saturated: bool,
 }
 
 impl IbvsController {
-    /// `m`: the calibrated projection matrix; `model`: the arm with its *nominal* parameters.
+    /// `m`: the calibrated projection matrix; `model`: the arm with its *nominal* parameters;
+    /// `k_v`, `tau_limit`: one entry per active joint; `null_space`: the optional secondary task
+    /// of a redundant arm.
     #[allow(clippy::too_many_arguments)]
     pub fn new(
         m: Matrix3x4<f64>,
@@ -42,15 +51,27 @@ impl IbvsController {
         link: &str,
         points: &[[f64; 3]],
         lambda: f64,
-        k_v: Vector4<f64>,
+        k_v: &[f64],
         filter_tau: f64,
         damping_band: f64,
-        tau_limit: Vector4<f64>,
+        tau_limit: &[f64],
         timeout: f64,
+        null_space: Option<NullSpaceTask>,
     ) -> Result<Self> {
         check_finite("m", m.as_slice())?;
-        let dims = Dims::new(points.len(), 4)?;
-        check_len("model.dof", 4, model.dof())?;
+        let n = model.dof();
+        let dims = Dims::new(points.len(), n)?;
+        check_len("k_v", n, k_v.len())?;
+        check_len("tau_limit", n, tau_limit.len())?;
+        if let Some(ns) = &null_space {
+            ns.check(n)?;
+        }
+        if tau_limit.iter().any(|t| !(t.is_finite() && *t > 0.0)) {
+            return Err(UvsError::Domain {
+                arg: "tau_limit",
+                reason: "torque limits must be positive",
+            });
+        }
         if !(lambda > 0.0 && filter_tau >= 0.0 && timeout > 0.0 && k_v.iter().all(|k| *k > 0.0)) {
             return Err(UvsError::Domain {
                 arg: "gains",
@@ -64,12 +85,17 @@ impl IbvsController {
             ..PinvConfig::default()
         };
         pinv_cfg.validate()?;
+        let mut kv = JointVector::zeros();
+        kv.as_mut_slice()[..n].copy_from_slice(k_v);
+        let mut lim = JointVector::zeros();
+        lim.as_mut_slice()[..n].copy_from_slice(tau_limit);
         Ok(IbvsController {
             m,
             lambda,
-            k_v,
+            k_v: kv,
             filter_tau,
-            tau_limit,
+            tau_limit: lim,
+            null_space,
             timeout,
             pinv_cfg,
             points,
@@ -78,8 +104,9 @@ impl IbvsController {
             pinv: Pinv::new(),
             y: [Vector2::zeros(); K_MAX],
             sample_time: f64::NEG_INFINITY,
-            dq_r: Vector4::zeros(),
+            dq_r: JointVector::zeros(),
             vision_ok: false,
+            saturated: false,
         })
     }
 
@@ -88,9 +115,19 @@ impl IbvsController {
         self.vision_ok
     }
 
-    /// The filtered joint-velocity reference.
-    pub fn dq_r(&self) -> &Vector4<f64> {
-        &self.dq_r
+    /// Whether the last step clamped a torque.
+    pub fn saturated(&self) -> bool {
+        self.saturated
+    }
+
+    /// The filtered joint-velocity reference (first n entries).
+    pub fn dq_r(&self) -> &[f64] {
+        &self.dq_r.as_slice()[..self.dims.n()]
+    }
+
+    /// Number of active joints.
+    pub fn dof(&self) -> usize {
+        self.dims.n()
     }
 
     /// One control period; see [`crate::control::wang_liu::WangLiuController::step`].
@@ -99,15 +136,18 @@ impl IbvsController {
         &mut self,
         t: f64,
         dt: f64,
-        q: &Vector4<f64>,
-        dq: &Vector4<f64>,
+        q: &[f64],
+        dq: &[f64],
         sample: Option<(f64, &[Vector2<f64>])>,
         y_d: &[Vector2<f64>],
         yd_dot: &[Vector2<f64>],
-    ) -> Result<Vector4<f64>> {
+    ) -> Result<JointVector> {
+        let n = self.dims.n();
         check_finite("t", &[t, dt])?;
-        check_finite("q", q.as_slice())?;
-        check_finite("dq", dq.as_slice())?;
+        check_len("q", n, q.len())?;
+        check_len("dq", n, dq.len())?;
+        check_finite("q", q)?;
+        check_finite("dq", dq)?;
         let k = self.dims.k();
         check_len("y_d", k, y_d.len())?;
         check_len("yd_dot", k, yd_dot.len())?;
@@ -120,12 +160,11 @@ impl IbvsController {
             self.sample_time = ts;
         }
         self.vision_ok = t - self.sample_time <= self.timeout;
-        let mut u = Vector4::zeros();
+        let mut u = JointVector::zeros();
         if self.vision_ok {
             let mut x = [Vector3::zeros(); K_MAX];
             let mut jacs = [PointJacobian::zeros(); K_MAX];
-            self.points
-                .evaluate(q.as_slice(), &mut x[..k], &mut jacs[..k])?;
+            self.points.evaluate(q, &mut x[..k], &mut jacs[..k])?;
             let mut qm = QMatrix::zeros();
             let mut b = ImageVector::zeros();
             for i in 0..k {
@@ -144,15 +183,19 @@ impl IbvsController {
                         .fixed_columns::<3>(0)
                         .into_owned();
                     let row = a * jacs[i] / z;
-                    for c in 0..4 {
+                    for c in 0..n {
                         qm[(2 * i + r, c)] = row[c];
                     }
                     b[2 * i + r] = yd_dot[i][r] - self.lambda * (yi[r] - y_d[i][r]);
                 }
             }
             self.pinv.factor(&qm, self.dims, &self.pinv_cfg)?;
-            let sol = self.pinv.solve(&qm, &b);
-            u = Vector4::from_iterator(sol.iter().take(4).copied());
+            u = self.pinv.solve(&qm, &b);
+            if let Some(ns) = &self.null_space {
+                let mut z = JointVector::zeros();
+                ns.velocity(q, &mut z.as_mut_slice()[..n]);
+                u += null_space_projection(&self.pinv, &qm, self.dims, &z);
+            }
         }
         let ddq_r = if self.filter_tau > 0.0 {
             (u - self.dq_r) / self.filter_tau
@@ -160,47 +203,37 @@ impl IbvsController {
             (u - self.dq_r) / dt
         };
         let dq_r = if self.filter_tau > 0.0 { self.dq_r } else { u };
-        let s = dq - dq_r;
+        let mut dqv = JointVector::zeros();
+        dqv.as_mut_slice()[..n].copy_from_slice(dq);
+        let s = dqv - dq_r;
         let acc = ddq_r - self.k_v.component_mul(&s);
-        let mut tau = Vector4::zeros();
+        let mut tau = JointVector::zeros();
         // Computed torque M(q)(q̈_r − K_v s) + C(q, q̇) q̇ + g(q): the Slotine–Li torque with q̇_r = q̇.
         let (kin, data) = self.points.model_and_data();
         dynamics::slotine_li(
             kin,
             data,
-            q.as_slice(),
-            dq.as_slice(),
-            dq.as_slice(),
-            acc.as_slice(),
+            q,
+            dq,
+            dq,
+            &acc.as_slice()[..n],
             Some(&self.params),
-            tau.as_mut_slice(),
+            &mut tau.as_mut_slice()[..n],
         )?;
         if tau.iter().any(|v| !v.is_finite()) {
             return Err(UvsError::Singular {
                 what: "IBVS torque is not finite",
             });
         }
-        saturate(&mut tau, &self.tau_limit);
+        self.saturated = saturate_slice(
+            &mut tau.as_mut_slice()[..n],
+            &self.tau_limit.as_slice()[..n],
+        );
         self.dq_r = if self.filter_tau > 0.0 {
             dq_r + ddq_r * dt
         } else {
             u
         };
         Ok(tau)
-    }
-}
-
-impl super::PointServo for IbvsController {
-    fn step_points(
-        &mut self,
-        t: f64,
-        dt: f64,
-        q: &Vector4<f64>,
-        dq: &Vector4<f64>,
-        sample: Option<(f64, &[Vector2<f64>])>,
-        y_d: &[Vector2<f64>],
-        yd_dot: &[Vector2<f64>],
-    ) -> Result<Vector4<f64>> {
-        self.step(t, dt, q, dq, sample, y_d, yd_dot)
     }
 }

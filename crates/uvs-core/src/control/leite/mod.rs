@@ -16,6 +16,8 @@
 //! `+ e_xy` inside `(p_xy − o_c + e_xy)` cancels the cross term `e_xyᵀ e_o a_v^{1/2} Ĵ_z u`, and
 //! `+K_xy e_xy` cancels `−e_xyᵀK_xy e_o`); see `docs/theory.md`. [`kinematic_lyapunov`] evaluates it.
 
+pub mod config;
+
 use super::{damped_right_pinv_3x4, saturate, SlotineLiRegressor};
 use crate::camera::OpticalAxis;
 use crate::error::{check_finite, check_len, Result, UvsError};

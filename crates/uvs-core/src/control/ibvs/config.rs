@@ -1,0 +1,177 @@
+//! The calibrated IBVS baseline behind the [`Servo`] interface: its `[controller]` section,
+//! builder (the "calibrated" camera is the true one with `estimates.focal_error`) and registry
+//! entry. Any arm of 1–7 active joints; a redundant arm (`n > 2k`) gets the joint-centring
+//! null-space task.
+
+use super::IbvsController;
+use crate::control::registry::{normalize_as, parse_config, BuildContext, LawEntry};
+use crate::control::servo::{
+    check_joint_args, corner_points, Desired, Features, Frame, Servo, Telemetry,
+};
+use crate::control::wang_liu::config::{feature_points, joint_gains};
+use crate::control::NullSpaceTask;
+use crate::error::{Result, UvsError};
+use crate::wang_liu::K_MAX;
+use nalgebra::Vector2;
+use serde::{Deserialize, Serialize};
+
+/// The registry entry.
+pub const LAW: LawEntry = LawEntry {
+    kind: "ibvs",
+    summary:
+        "calibrated IBVS + computed torque (the baseline; estimates.focal_error mis-calibrates)",
+    normalize,
+    build,
+};
+
+fn default_timeout() -> f64 {
+    0.1
+}
+fn default_null_gain() -> f64 {
+    0.5
+}
+
+/// `[controller]` of `kind = "ibvs"`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct IbvsConfig {
+    pub points: usize,
+    pub lambda: f64,
+    /// Velocity-loop gains: one per active joint (or one for all).
+    pub k_v: Vec<f64>,
+    pub ref_filter_tau: f64,
+    pub damping: f64,
+    #[serde(default = "default_timeout")]
+    pub sample_timeout: f64,
+    /// Gain of the joint-centring null-space task (redundant arms only; 0 disables it).
+    #[serde(default = "default_null_gain")]
+    pub null_space_gain: f64,
+}
+
+fn validate(c: &IbvsConfig) -> Result<()> {
+    if !matches!(c.points, 1 | 4) {
+        return Err(UvsError::Model(
+            "scenario: controller.points must be 1 or 4".into(),
+        ));
+    }
+    if c.k_v.is_empty() || c.k_v.len() > crate::wang_liu::N_MAX {
+        return Err(UvsError::Model(
+            "scenario: controller.k_v must hold one gain per active joint (or one for all)".into(),
+        ));
+    }
+    Ok(())
+}
+
+fn normalize(t: &toml::Table) -> Result<toml::Table> {
+    normalize_as::<IbvsConfig>("ibvs", t, validate)
+}
+
+fn build(ctx: &BuildContext<'_>, table: &toml::Table) -> Result<Box<dyn Servo>> {
+    let g: IbvsConfig = parse_config(table)?;
+    let n = ctx.model.dof();
+    let fe = 1.0 + ctx.scenario.estimates.focal_error;
+    let mut cal = *ctx.camera;
+    cal.fx *= fe;
+    cal.fy *= fe;
+    let pts_local = feature_points(ctx, g.points);
+    let k_v = joint_gains("k_v", &g.k_v, n)?;
+    let null_space = (n > 2 * g.points && g.null_space_gain > 0.0)
+        .then(|| NullSpaceTask::from_limits(g.null_space_gain, ctx.model.joint_limits()))
+        .transpose()?;
+    let ctl = IbvsController::new(
+        cal.projection_matrix(),
+        ctx.model.clone(),
+        ctx.model.tip_link(),
+        &pts_local,
+        g.lambda,
+        &k_v.as_slice()[..n],
+        g.ref_filter_tau,
+        g.damping,
+        ctx.tau_limit,
+        g.sample_timeout,
+        null_space,
+    )?;
+    Ok(Box::new(IbvsServo {
+        ctl,
+        desired: ctx.desired,
+        k: g.points,
+        n,
+        pts: [Vector2::zeros(); K_MAX],
+        yd: [Vector2::zeros(); K_MAX],
+        ydd: [Vector2::zeros(); K_MAX],
+        tel: Telemetry::default(),
+    }))
+}
+
+/// [`IbvsController`] behind [`Servo`].
+pub struct IbvsServo {
+    ctl: IbvsController,
+    desired: Desired,
+    k: usize,
+    n: usize,
+    pts: [Vector2<f64>; K_MAX],
+    yd: [Vector2<f64>; K_MAX],
+    ydd: [Vector2<f64>; K_MAX],
+    tel: Telemetry,
+}
+
+impl IbvsServo {
+    /// The controller itself.
+    pub fn controller(&self) -> &IbvsController {
+        &self.ctl
+    }
+}
+
+impl Servo for IbvsServo {
+    fn kind(&self) -> &'static str {
+        "ibvs"
+    }
+    fn dof(&self) -> usize {
+        self.n
+    }
+    fn features(&self) -> Features {
+        Features::Points(self.k)
+    }
+
+    fn step(
+        &mut self,
+        t: f64,
+        dt: f64,
+        q: &[f64],
+        dq: &[f64],
+        frame: Option<Frame<'_>>,
+        tau: &mut [f64],
+    ) -> Result<()> {
+        let (k, n) = (self.k, self.n);
+        check_joint_args(n, t, dt, q, dq, tau)?;
+        self.desired.points(t, k, &mut self.yd, &mut self.ydd);
+        let sample = match frame {
+            Some(f) => {
+                corner_points(k, f.corners, &mut self.pts)?;
+                Some((f.t_capture, &self.pts[..k]))
+            }
+            None => None,
+        };
+        let out = self
+            .ctl
+            .step(t, dt, q, dq, sample, &self.yd[..k], &self.ydd[..k])?;
+        tau.copy_from_slice(&out.as_slice()[..n]);
+        let mut d = [0.0; 2 * K_MAX];
+        for i in 0..k {
+            d[2 * i] = self.yd[i].x;
+            d[2 * i + 1] = self.yd[i].y;
+        }
+        self.tel.set_desired(&d[..2 * k]);
+        Ok(())
+    }
+
+    fn last_telemetry(&self) -> &Telemetry {
+        &self.tel
+    }
+
+    fn telemetry(&mut self) -> &Telemetry {
+        self.tel.vision_ok = self.ctl.vision_ok();
+        self.tel.saturated = self.ctl.saturated();
+        &self.tel
+    }
+}

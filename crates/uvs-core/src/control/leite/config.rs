@@ -1,0 +1,241 @@
+//! The Leite–Lizarralde law behind the [`Servo`] interface: its `[controller]` section, its
+//! builder (initial estimates from the scenario's truth and errors) and its registry entry.
+//!
+//! The law is written for the reduced Gen3 (closed-form regressors of §1.3–1.4 on
+//! `[θ1, θ2, θ4, θ6]`), so the builder refuses any other arm. It converts the URDF joint state to
+//! the seed's angles with [`crate::gen3::urdf_to_seed`] on the way in and the torques back on
+//! the way out — the one place the sign map is applied.
+
+use super::{kinematic_lyapunov, FeatureReference, LeiteController, LeiteGains};
+use crate::camera::OpticalAxis;
+use crate::control::registry::{normalize_as, parse_config, BuildContext, LawEntry};
+use crate::control::servo::{
+    centroid_and_area, check_joint_args, Features, Frame, Servo, Telemetry, Trajectory,
+};
+use crate::control::ModelRegressor;
+use crate::error::{Result, UvsError};
+use crate::gen3::{Links, URDF_SIGN};
+use crate::leite::{a_perp, a_z, planar_lengths};
+use crate::sim::scenario::REDUCED_GEN3_ACTIVE;
+use nalgebra::{SVector, Vector2, Vector3, Vector4, Vector6};
+use serde::{Deserialize, Serialize};
+
+/// The registry entry.
+pub const LAW: LawEntry = LawEntry {
+    kind: "leite",
+    summary: "Leite-Lizarralde: adaptive IBVS of centroid and area, observer, Slotine-Li torque",
+    normalize,
+    build,
+};
+
+fn default_timeout() -> f64 {
+    0.1
+}
+
+/// `[controller]` of `kind = "leite"`: the gains of Table 1.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LeiteConfig {
+    /// `"+z"` or `"-z"`: the camera convention the controller assumes.
+    pub optical_axis: String,
+    pub k_xy: f64,
+    pub k_a: f64,
+    pub k_o: f64,
+    pub gamma_perp: f64,
+    pub gamma_z: f64,
+    pub gamma_d: f64,
+    pub k_d: [f64; 4],
+    pub ref_filter_tau: f64,
+    pub pinv_eps: f64,
+    pub pinv_lambda_max: f64,
+    /// Null-space pitch task gain (0 disables it) and the held pitch (rad).
+    pub pitch_gain: f64,
+    #[serde(default)]
+    pub pitch_d: f64,
+    #[serde(default = "default_timeout")]
+    pub sample_timeout: f64,
+}
+
+fn validate(c: &LeiteConfig) -> Result<()> {
+    if !matches!(c.optical_axis.as_str(), "+z" | "-z") {
+        return Err(UvsError::Model(
+            "scenario: controller.optical_axis must be \"+z\" or \"-z\"".into(),
+        ));
+    }
+    Ok(())
+}
+
+fn normalize(t: &toml::Table) -> Result<toml::Table> {
+    normalize_as::<LeiteConfig>("leite", t, validate)
+}
+
+/// Names of the camera estimates in the telemetry.
+pub const ESTIMATE_NAMES: [&str; 9] = [
+    "a_perp_1", "a_perp_2", "a_perp_3", "a_perp_4", "a_perp_5", "a_perp_6", "a_z_1", "a_z_2",
+    "a_z_3",
+];
+
+/// The camera's rotation about the base z-axis as seen by the Leite parameterisation:
+/// `x_c = (cφ, sφ, 0)`.
+fn axis_angle(r_cw: &nalgebra::Matrix3<f64>) -> f64 {
+    r_cw[(0, 1)].atan2(r_cw[(0, 0)])
+}
+
+fn build(ctx: &BuildContext<'_>, table: &toml::Table) -> Result<Box<dyn Servo>> {
+    let g: LeiteConfig = parse_config(table)?;
+    let s = ctx.scenario;
+    let model = ctx.model;
+    let names: Vec<&str> = model.joint_names().iter().map(String::as_str).collect();
+    if names != REDUCED_GEN3_ACTIVE {
+        return Err(UvsError::Model(format!(
+            "scenario: the leite controller is written for the reduced Gen3 (active joints {}); \
+             this robot's are {}",
+            REDUCED_GEN3_ACTIVE.join(", "),
+            names.join(", ")
+        )));
+    }
+    let tr =
+        match ctx.desired.trajectory {
+            Trajectory::Translation(_) => (),
+            Trajectory::Circle(_) => return Err(UvsError::Model(
+                "scenario: the leite controller needs a translation trajectory (centroid and area)"
+                    .into(),
+            )),
+        };
+    let _ = tr;
+    let cam = ctx.camera;
+    let e = s.estimates.camera_error;
+    let axis = if g.optical_axis == "-z" {
+        OpticalAxis::MinusZ
+    } else {
+        OpticalAxis::PlusZ
+    };
+    let l = planar_lengths(&Links::SEED);
+    let beta = 1.0 / (cam.fy * s.robot.marker_side);
+    let phi = axis_angle(&cam.r_cw);
+    let ap_true = a_perp(&l, beta, cam.fy, phi)?;
+    let az_true = a_z(&l, beta)?;
+    let ap0 = match s.estimates.a_perp {
+        Some(v) => Vector6::from(v),
+        None => a_perp(
+            &(l * (1.0 + e)),
+            beta * (1.0 + e),
+            cam.fy * (1.0 + e),
+            phi + s.estimates.camera_rotation_deg.to_radians(),
+        )?,
+    };
+    let az0 = match s.estimates.a_z {
+        Some(v) => Vector3::from(v),
+        None => a_z(&(l * (1.0 + e)), beta * (1.0 + e))?,
+    };
+    let tau_limit = Vector4::from_column_slice(ctx.tau_limit);
+    let gains = LeiteGains {
+        k_xy: Vector2::repeat(g.k_xy),
+        k_a: g.k_a,
+        k_o: Vector2::repeat(g.k_o),
+        gamma_perp: Vector6::repeat(g.gamma_perp),
+        gamma_z: Vector3::repeat(g.gamma_z),
+        gamma_d: vec![g.gamma_d; ctx.phi0.len()],
+        k_d: Vector4::from(g.k_d),
+        ref_filter_tau: g.ref_filter_tau,
+        pinv_eps: g.pinv_eps,
+        pinv_lambda_max: g.pinv_lambda_max,
+        pitch_task: (g.pitch_gain > 0.0).then_some((g.pitch_gain, g.pitch_d)),
+        tau_limit,
+        sample_timeout: g.sample_timeout,
+    };
+    let reg = ModelRegressor::new(model.clone(), SVector::from(URDF_SIGN))?;
+    let o_c = Vector2::new(cam.cx, cam.cy);
+    let ctl = LeiteController::new(gains, axis, o_c, reg, ap0, az0, ctx.phi0)?;
+    Ok(Box::new(LeiteServo {
+        ctl,
+        ap_true,
+        az_true,
+        desired: ctx.desired,
+        tel: Telemetry::default(),
+    }))
+}
+
+/// [`LeiteController`] behind [`Servo`], with the truth its telemetry compares against.
+pub struct LeiteServo {
+    ctl: LeiteController<ModelRegressor<4>>,
+    ap_true: Vector6<f64>,
+    az_true: Vector3<f64>,
+    desired: crate::control::servo::Desired,
+    tel: Telemetry,
+}
+
+impl LeiteServo {
+    /// The controller itself.
+    pub fn controller(&self) -> &LeiteController<ModelRegressor<4>> {
+        &self.ctl
+    }
+}
+
+impl Servo for LeiteServo {
+    fn kind(&self) -> &'static str {
+        "leite"
+    }
+    fn dof(&self) -> usize {
+        4
+    }
+    fn features(&self) -> Features {
+        Features::CentroidArea
+    }
+    fn estimate_names(&self) -> &'static [&'static str] {
+        &ESTIMATE_NAMES
+    }
+
+    fn step(
+        &mut self,
+        t: f64,
+        dt: f64,
+        q: &[f64],
+        dq: &[f64],
+        frame: Option<Frame<'_>>,
+        tau: &mut [f64],
+    ) -> Result<()> {
+        check_joint_args(4, t, dt, q, dq, tau)?;
+        let sign = Vector4::from(URDF_SIGN);
+        let (p_vd, dp_vd) = self
+            .desired
+            .centroid_area(t)
+            .unwrap_or((Vector3::zeros(), Vector3::zeros()));
+        let sample = match frame {
+            Some(f) => Some((f.t_capture, centroid_and_area(f.corners)?)),
+            None => None,
+        };
+        let theta = Vector4::from_column_slice(q).component_mul(&sign);
+        let dtheta = Vector4::from_column_slice(dq).component_mul(&sign);
+        let out = self.ctl.step(
+            t,
+            dt,
+            &theta,
+            &dtheta,
+            sample,
+            &FeatureReference { p_vd, dp_vd },
+        )?;
+        tau.copy_from_slice(out.component_mul(&sign).as_slice());
+        self.tel.set_desired(p_vd.as_slice());
+        Ok(())
+    }
+
+    fn last_telemetry(&self) -> &Telemetry {
+        &self.tel
+    }
+
+    fn telemetry(&mut self) -> &Telemetry {
+        let st = self.ctl.state();
+        let mut est = [0.0; 9];
+        est[..6].copy_from_slice(st.a_perp.as_slice());
+        est[6..].copy_from_slice(st.a_z.as_slice());
+        self.tel.set_estimates(&est);
+        self.tel.vision_ok = st.vision_ok;
+        self.tel.saturated = st.saturated;
+        self.tel.estimate_error = (st.a_perp - self.ap_true).norm() / self.ap_true.norm();
+        self.tel.lyapunov = kinematic_lyapunov(st, self.ctl.gains(), &self.ap_true, &self.az_true);
+        self.tel.observer_error = [st.e_o.x, st.e_o.y];
+        self.tel.p_hat_xy = Some([st.p_hat_xy.x, st.p_hat_xy.y]);
+        &self.tel
+    }
+}

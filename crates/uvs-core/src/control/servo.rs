@@ -1,0 +1,278 @@
+//! The one servo interface every control law implements, and what the laws share: the camera
+//! frame they consume, the desired features they track, and the typed telemetry they expose.
+//!
+//! A law is built once from its scenario section and a robot model (see
+//! [`crate::control::registry`]) and then stepped once per control period with the time, the
+//! joint state of the active joints (URDF convention) and the newest camera frame:
+//!
+//! ```text
+//! servo.step(t, dt, q, dq, frame, &mut tau)?;   // allocation-free, never panics
+//! let tel = servo.telemetry();                 // status, estimates, Lyapunov value
+//! ```
+//!
+//! A frame is the marker's four detected corners (top-left, top-right, bottom-right,
+//! bottom-left) with their capture time; each law extracts the features it needs from them with
+//! [`centroid_and_area`] or [`corner_points`] (the one implementation of feature extraction,
+//! used by both plants).
+
+use crate::error::{check_finite, Result, UvsError};
+use crate::sim::camera::{quad_area, quad_centroid};
+use crate::sim::trajectory::{Circle, Translation};
+use crate::wang_liu::{K_MAX, N_MAX};
+use nalgebra::{Vector2, Vector3};
+
+/// Largest number of camera estimates a law reports in its [`Telemetry`].
+pub const MAX_ESTIMATES: usize = 16;
+/// Largest number of desired-feature values (2 per image point).
+pub const MAX_FEATURES: usize = 2 * K_MAX;
+
+/// The newest camera frame: capture time and the marker's four corners (px).
+#[derive(Debug, Clone, Copy)]
+pub struct Frame<'a> {
+    pub t_capture: f64,
+    pub corners: &'a [Vector2<f64>; 4],
+}
+
+/// What a law tracks in the image.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Features {
+    /// The marker's centroid and area (Leite–Lizarralde): 3 values `[u, v, area]`.
+    CentroidArea,
+    /// `k` image points: the centroid (`k = 1`) or the four corners (`k = 4`); `2k` values.
+    Points(usize),
+}
+
+impl Features {
+    /// Number of feature values (3, or `2k`).
+    pub fn width(self) -> usize {
+        match self {
+            Features::CentroidArea => 3,
+            Features::Points(k) => 2 * k,
+        }
+    }
+    /// Number of image points (1 for the centroid and area).
+    pub fn points(self) -> usize {
+        match self {
+            Features::CentroidArea => 1,
+            Features::Points(k) => k,
+        }
+    }
+}
+
+/// The marker's centroid and area from its corners (the Leite–Lizarralde features).
+pub fn centroid_and_area(corners: &[Vector2<f64>; 4]) -> Result<Vector3<f64>> {
+    check_finite(
+        "frame",
+        &[corners[0].x, corners[0].y, corners[1].x, corners[1].y],
+    )?;
+    check_finite(
+        "frame",
+        &[corners[2].x, corners[2].y, corners[3].x, corners[3].y],
+    )?;
+    let c = quad_centroid(corners).ok_or(UvsError::Domain {
+        arg: "frame",
+        reason: "degenerate marker corners",
+    })?;
+    Ok(Vector3::new(c.x, c.y, quad_area(corners)))
+}
+
+/// The `k` image points of a frame: the centroid (`k = 1`) or the four corners (`k = 4`).
+pub fn corner_points(
+    k: usize,
+    corners: &[Vector2<f64>; 4],
+    out: &mut [Vector2<f64>],
+) -> Result<()> {
+    for c in corners {
+        check_finite("frame", c.as_slice())?;
+    }
+    match k {
+        1 if !out.is_empty() => {
+            out[0] = quad_centroid(corners).ok_or(UvsError::Domain {
+                arg: "frame",
+                reason: "degenerate marker corners",
+            })?;
+            Ok(())
+        }
+        4 if out.len() >= 4 => {
+            out[..4].copy_from_slice(corners);
+            Ok(())
+        }
+        _ => Err(UvsError::Domain {
+            arg: "points",
+            reason: "1 (the marker centre) or 4 (its corners)",
+        }),
+    }
+}
+
+/// The desired trajectory of a scenario in image space, with the initial corner offsets that
+/// four-point laws keep around the moving centre.
+#[derive(Debug, Clone, Copy)]
+pub enum Trajectory {
+    Translation(Translation),
+    Circle(Circle),
+}
+
+/// Desired features over time.
+#[derive(Debug, Clone, Copy)]
+pub struct Desired {
+    pub trajectory: Trajectory,
+    /// Offsets of the four corners from the centroid in the first image.
+    pub offsets: [Vector2<f64>; 4],
+}
+
+impl Desired {
+    /// Centroid `[u, v]` and its velocity at time `t`.
+    pub fn centre(&self, t: f64) -> (Vector2<f64>, Vector2<f64>) {
+        match self.trajectory {
+            Trajectory::Translation(tr) => {
+                let (p, dp) = tr.at(t);
+                (Vector2::new(p.x, p.y), Vector2::new(dp.x, dp.y))
+            }
+            Trajectory::Circle(c) => c.at(t),
+        }
+    }
+
+    /// `[u, v, area]` and its rate (translation trajectories; `None` for a circle).
+    pub fn centroid_area(&self, t: f64) -> Option<(Vector3<f64>, Vector3<f64>)> {
+        match self.trajectory {
+            Trajectory::Translation(tr) => Some(tr.at(t)),
+            Trajectory::Circle(_) => None,
+        }
+    }
+
+    /// The `k` desired points and their velocities at `t` (centre, or centre + corner offsets).
+    pub fn points(&self, t: f64, k: usize, y: &mut [Vector2<f64>], v: &mut [Vector2<f64>]) {
+        let (c, dc) = self.centre(t);
+        for i in 0..k.min(y.len()).min(v.len()) {
+            y[i] = if k == 1 { c } else { c + self.offsets[i % 4] };
+            v[i] = dc;
+        }
+    }
+}
+
+/// Everything a law reports after a step, in one typed struct (no per-kind accessors).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Telemetry {
+    /// Whether the last step had a recent enough camera frame.
+    pub vision_ok: bool,
+    /// Whether any torque was clamped at its limit in the last step.
+    pub saturated: bool,
+    /// Desired features after the last step (`[u, v, area]` or `2k` point coordinates).
+    pub desired: [f64; MAX_FEATURES],
+    pub n_desired: usize,
+    /// Camera estimates (Leite `[â⊥ (6), â_z (3)]`, Wang–Liu `θ̂` (11), none for IBVS).
+    pub estimates: [f64; MAX_ESTIMATES],
+    pub n_estimates: usize,
+    /// Distance of the camera estimate from the truth the law was built with (0 if none).
+    pub estimate_error: f64,
+    /// The law's Lyapunov function at the truth (NaN where it cannot be evaluated; 0 if none).
+    pub lyapunov: f64,
+    /// Observer error `e_o` (Leite) or zeros.
+    pub observer_error: [f64; 2],
+    /// Observer estimate `p̂_xy` (Leite only).
+    pub p_hat_xy: Option<[f64; 2]>,
+}
+
+impl Default for Telemetry {
+    fn default() -> Self {
+        Telemetry {
+            vision_ok: false,
+            saturated: false,
+            desired: [0.0; MAX_FEATURES],
+            n_desired: 0,
+            estimates: [0.0; MAX_ESTIMATES],
+            n_estimates: 0,
+            estimate_error: 0.0,
+            lyapunov: 0.0,
+            observer_error: [0.0; 2],
+            p_hat_xy: None,
+        }
+    }
+}
+
+impl Telemetry {
+    /// The desired features as a slice.
+    pub fn desired(&self) -> &[f64] {
+        &self.desired[..self.n_desired]
+    }
+    /// The camera estimates as a slice.
+    pub fn estimates(&self) -> &[f64] {
+        &self.estimates[..self.n_estimates]
+    }
+    /// Copies `values` into the desired features.
+    pub fn set_desired(&mut self, values: &[f64]) {
+        let n = values.len().min(MAX_FEATURES);
+        self.desired[..n].copy_from_slice(&values[..n]);
+        self.n_desired = n;
+    }
+    /// Copies `values` into the estimates.
+    pub fn set_estimates(&mut self, values: &[f64]) {
+        let n = values.len().min(MAX_ESTIMATES);
+        self.estimates[..n].copy_from_slice(&values[..n]);
+        self.n_estimates = n;
+    }
+}
+
+/// A control law behind one interface: built from its scenario section and a robot model,
+/// stepped at the control rate. Implementations allocate nothing in `step` and `telemetry`,
+/// never panic, and return an error only when they cannot produce a torque.
+pub trait Servo: Send {
+    /// The law's registry name (`"leite"`, `"wang-liu"`, `"ibvs"`, …).
+    fn kind(&self) -> &'static str;
+    /// Number of active joints the law drives.
+    fn dof(&self) -> usize;
+    /// What the law tracks in the image.
+    fn features(&self) -> Features;
+    /// Names of the camera estimates of [`Telemetry::estimates`].
+    fn estimate_names(&self) -> &'static [&'static str] {
+        &[]
+    }
+    /// One control period at time `t` (length `dt`): `q`, `dq` of the active joints (URDF
+    /// convention, length [`Servo::dof`]), the newest camera frame if one arrived since the last
+    /// step; writes the saturated torques to `tau` (length [`Servo::dof`]).
+    fn step(
+        &mut self,
+        t: f64,
+        dt: f64,
+        q: &[f64],
+        dq: &[f64],
+        frame: Option<Frame<'_>>,
+        tau: &mut [f64],
+    ) -> Result<()>;
+    /// The telemetry of the last step (the Lyapunov value and estimate error are evaluated
+    /// here, not in `step`).
+    fn telemetry(&mut self) -> &Telemetry;
+    /// The telemetry as the last step left it (its desired features; the other fields as of the
+    /// last [`Servo::telemetry`] call), evaluating nothing.
+    fn last_telemetry(&self) -> &Telemetry;
+}
+
+/// Checks the joint-state arguments of a [`Servo::step`].
+pub fn check_joint_args(
+    n: usize,
+    t: f64,
+    dt: f64,
+    q: &[f64],
+    dq: &[f64],
+    tau: &[f64],
+) -> Result<()> {
+    crate::error::check_len("q", n, q.len())?;
+    crate::error::check_len("dq", n, dq.len())?;
+    crate::error::check_len("tau", n, tau.len())?;
+    check_finite("t", &[t])?;
+    if !(dt.is_finite() && dt > 0.0) {
+        return Err(UvsError::Domain {
+            arg: "dt",
+            reason: "must be positive and finite",
+        });
+    }
+    check_finite("q", q)?;
+    check_finite("dq", dq)?;
+    if n > N_MAX {
+        return Err(UvsError::Domain {
+            arg: "q",
+            reason: "at most 7 active joints",
+        });
+    }
+    Ok(())
+}

@@ -1,0 +1,343 @@
+//! The Wang & Liu law behind the [`Servo`] interface: its `[controller]` section, its builder
+//! (initial projection-matrix estimate from the scenario's truth and errors, Γ scaled to the
+//! scene) and its registry entry. Any arm of 1–7 active joints; a redundant arm (`n > 2k`) gets
+//! the joint-centring null-space task.
+
+use super::WangLiuController;
+use crate::control::registry::{normalize_as, parse_config, BuildContext, LawEntry};
+use crate::control::servo::{
+    check_joint_args, corner_points, Desired, Features, Frame, Servo, Telemetry,
+};
+use crate::control::NullSpaceTask;
+use crate::error::{Result, UvsError};
+use crate::sim::camera::PinholeCamera;
+use crate::wang_liu::{
+    m_from_theta, potential::singularity_measure, regressor_w, theta_from_m, AdaptiveLaw,
+    AlphaBetaConfig, Dims, ImageVelocityEstimator, JointVector, PinvConfig, PotentialParams, Theta,
+    WangLiu, WangLiuGains, WangLiuModel, K_MAX, N_THETA,
+};
+use nalgebra::{Matrix3, Matrix3x4, Rotation3, Vector2, Vector3};
+use serde::{Deserialize, Serialize};
+
+/// The registry entry.
+pub const LAW: LawEntry = LawEntry {
+    kind: "wang-liu",
+    summary: "Wang & Liu: adaptive depth-independent IBVS, 11 projection parameters, dynamics",
+    normalize,
+    build,
+};
+
+fn default_timeout() -> f64 {
+    0.1
+}
+fn default_law() -> String {
+    "implementable".to_string()
+}
+fn default_xi() -> f64 {
+    0.6
+}
+fn default_null_gain() -> f64 {
+    0.5
+}
+
+/// `[controller]` of `kind = "wang-liu"`: gains of eqs. (11), (26)–(27), (32)–(34).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WangLiuConfig {
+    /// Feature points: 1 (the marker centre) or 4 (its corners).
+    pub points: usize,
+    pub lambda: f64,
+    /// diag K1: one entry per active joint (or one entry for all).
+    pub k1: Vec<f64>,
+    pub k2: f64,
+    pub k3: f64,
+    /// Γ of eq. (32) is `gamma · diag(scale)`, the scale making every parameter's rate
+    /// commensurate (see `docs/theory.md`).
+    pub gamma: f64,
+    pub b1: f64,
+    pub b2: f64,
+    /// K4 of eq. (33) (scalar times identity).
+    pub k4: f64,
+    pub qddot_r_tau: f64,
+    /// `"implementable"` or `"printed"` form of eq. (32).
+    #[serde(default = "default_law")]
+    pub law: String,
+    /// Image-velocity tracker memory ξ of the fading-memory α–β filter.
+    #[serde(default = "default_xi")]
+    pub velocity_xi: f64,
+    #[serde(default = "default_timeout")]
+    pub sample_timeout: f64,
+    /// Gain of the joint-centring null-space task (redundant arms only; 0 disables it).
+    #[serde(default = "default_null_gain")]
+    pub null_space_gain: f64,
+}
+
+fn validate(c: &WangLiuConfig) -> Result<()> {
+    let bad = |m: &str| Err(UvsError::Model(format!("scenario: controller.{m}")));
+    if !matches!(c.points, 1 | 4) {
+        return bad("points must be 1 or 4");
+    }
+    if !matches!(c.law.as_str(), "implementable" | "printed") {
+        return bad("law must be \"implementable\" or \"printed\"");
+    }
+    if c.k1.is_empty() || c.k1.len() > crate::wang_liu::N_MAX {
+        return bad("k1 must hold one gain per active joint (or one for all)");
+    }
+    if !(c.null_space_gain.is_finite() && c.null_space_gain >= 0.0) {
+        return bad("null_space_gain must be non-negative");
+    }
+    Ok(())
+}
+
+fn normalize(t: &toml::Table) -> Result<toml::Table> {
+    normalize_as::<WangLiuConfig>("wang-liu", t, validate)
+}
+
+/// A per-joint gain list: `n` entries, or one broadcast to all.
+pub fn joint_gains(arg: &str, v: &[f64], n: usize) -> Result<JointVector> {
+    let mut out = JointVector::zeros();
+    match v.len() {
+        1 => out.as_mut_slice()[..n].fill(v[0]),
+        m if m == n => out.as_mut_slice()[..n].copy_from_slice(v),
+        m => {
+            return Err(UvsError::Model(format!(
+                "scenario: controller.{arg}: {m} gains for {n} active joints (give {n}, or 1)"
+            )))
+        }
+    }
+    Ok(out)
+}
+
+/// Names of the camera estimates in the telemetry (θ of eq. (2), `m34` fixed).
+pub const ESTIMATE_NAMES: [&str; N_THETA] = [
+    "m11", "m12", "m13", "m14", "m21", "m22", "m23", "m24", "m31", "m32", "m33",
+];
+
+/// A camera estimate: intrinsics scaled by `1 + e`, rotated by `rot_deg` about a fixed oblique
+/// axis and shifted by `e` times 10 cm along it.
+pub fn perturbed_camera(cam: &PinholeCamera, e: f64, rot_deg: f64) -> Matrix3x4<f64> {
+    let axis = nalgebra::Unit::new_normalize(Vector3::new(0.3, -0.5, 0.8));
+    let r = Rotation3::from_axis_angle(&axis, rot_deg.to_radians());
+    let k = Matrix3::new(
+        cam.fx * (1.0 + e),
+        0.0,
+        cam.cx * (1.0 + e),
+        0.0,
+        cam.fy * (1.0 + e),
+        cam.cy * (1.0 - e),
+        0.0,
+        0.0,
+        1.0,
+    );
+    let r_cw = r.matrix() * cam.r_cw;
+    let t = r.matrix() * cam.t_cw + axis.into_inner() * (0.1 * e);
+    let mut rt = Matrix3x4::zeros();
+    rt.fixed_columns_mut::<3>(0).copy_from(&r_cw);
+    rt.set_column(3, &t);
+    k * rt
+}
+
+/// The feature points in the tip link's frame: the marker centre, or its four corners.
+pub fn feature_points(ctx: &BuildContext<'_>, k: usize) -> Vec<[f64; 3]> {
+    if k == 1 {
+        vec![ctx.marker_centre]
+    } else {
+        ctx.marker_corners.to_vec()
+    }
+}
+
+fn build(ctx: &BuildContext<'_>, table: &toml::Table) -> Result<Box<dyn Servo>> {
+    let g: WangLiuConfig = parse_config(table)?;
+    let s = ctx.scenario;
+    let cam = ctx.camera;
+    let n = ctx.model.dof();
+    let k = g.points;
+    let e = s.estimates.camera_error;
+    let m_true = cam.projection_matrix();
+    let m0 = match &s.estimates.theta {
+        Some(v) if v.len() == N_THETA + 1 => {
+            m_from_theta(&Theta::from_column_slice(&v[..N_THETA]), v[N_THETA])
+        }
+        Some(_) => {
+            return Err(UvsError::Model(
+                "estimates.theta must hold the 12 entries of M, row-major".into(),
+            ))
+        }
+        None => perturbed_camera(cam, e, s.estimates.camera_rotation_deg),
+    };
+    let m34 = m0[(2, 3)];
+    let theta0 = theta_from_m(&m0);
+    let theta_true = theta_from_m(&(m_true * (m34 / m_true[(2, 3)])));
+    let pts_local = feature_points(ctx, k);
+    // Γ scaled per parameter by the projection-error regressor at the start (eq. 31).
+    let pose = crate::dynamics::link_pose(
+        ctx.model,
+        &mut crate::dynamics::Data::new(ctx.model),
+        ctx.q0,
+        ctx.model.link_index(ctx.model.tip_link())?,
+    )?;
+    let mut scale = Theta::zeros();
+    for p in &pts_local {
+        let x = pose.apply_point(&Vector3::from(*p));
+        let y = cam
+            .project(&x)
+            .unwrap_or_else(|| Vector2::new(cam.cx, cam.cy));
+        let w = regressor_w(&x, &y);
+        for j in 0..N_THETA {
+            scale[j] += w[(0, j)].powi(2) + w[(1, j)].powi(2);
+        }
+    }
+    let law = if g.law == "printed" {
+        AdaptiveLaw::Printed
+    } else {
+        AdaptiveLaw::Implementable
+    };
+    let k1 = joint_gains("k1", &g.k1, n)?;
+    let wl_model = WangLiuModel {
+        dims: Dims::new(k, n)?,
+        m34,
+        gains: WangLiuGains {
+            lambda: g.lambda,
+            k1,
+            k2: g.k2,
+            k3: g.k3,
+            gamma: scale * g.gamma,
+            b1: Vector2::repeat(g.b1),
+            b2: Theta::repeat(g.b2),
+        },
+        potential: PotentialParams::relative_to(singularity_measure(&theta0))?,
+        pinv: PinvConfig::default(),
+        qddot_r_tau: g.qddot_r_tau,
+        law,
+    };
+    let wl = WangLiu::new(wl_model, theta0)?;
+    let vel = ImageVelocityEstimator::new(
+        AlphaBetaConfig::fading_memory(g.velocity_xi, g.sample_timeout, g.sample_timeout),
+        k,
+    )?;
+    let null_space = (n > 2 * k && g.null_space_gain > 0.0)
+        .then(|| NullSpaceTask::from_limits(g.null_space_gain, ctx.model.joint_limits()))
+        .transpose()?;
+    let ctl = WangLiuController::new(
+        wl,
+        ctx.model.clone(),
+        ctx.model.tip_link(),
+        &pts_local,
+        ctx.phi0,
+        g.k4,
+        ctx.tau_limit,
+        g.sample_timeout,
+        vel,
+        null_space,
+    )?;
+    Ok(Box::new(WangLiuServo {
+        ctl,
+        theta_true,
+        phi_true: ctx.model.parameters().to_vec(),
+        desired: ctx.desired,
+        k,
+        n,
+        q: [0.0; crate::wang_liu::N_MAX],
+        pts: [Vector2::zeros(); K_MAX],
+        yd: [Vector2::zeros(); K_MAX],
+        ydd: [Vector2::zeros(); K_MAX],
+        tel: Telemetry::default(),
+    }))
+}
+
+/// [`WangLiuController`] behind [`Servo`], with the truth its telemetry compares against.
+pub struct WangLiuServo {
+    ctl: WangLiuController,
+    theta_true: Theta,
+    phi_true: Vec<f64>,
+    desired: Desired,
+    k: usize,
+    n: usize,
+    q: [f64; crate::wang_liu::N_MAX],
+    pts: [Vector2<f64>; K_MAX],
+    yd: [Vector2<f64>; K_MAX],
+    ydd: [Vector2<f64>; K_MAX],
+    tel: Telemetry,
+}
+
+impl WangLiuServo {
+    /// The controller itself.
+    pub fn controller(&self) -> &WangLiuController {
+        &self.ctl
+    }
+    /// The controller itself, mutable (tests and benchmarks step it directly).
+    pub fn controller_mut(&mut self) -> &mut WangLiuController {
+        &mut self.ctl
+    }
+}
+
+impl Servo for WangLiuServo {
+    fn kind(&self) -> &'static str {
+        "wang-liu"
+    }
+    fn dof(&self) -> usize {
+        self.n
+    }
+    fn features(&self) -> Features {
+        Features::Points(self.k)
+    }
+    fn estimate_names(&self) -> &'static [&'static str] {
+        &ESTIMATE_NAMES
+    }
+
+    fn step(
+        &mut self,
+        t: f64,
+        dt: f64,
+        q: &[f64],
+        dq: &[f64],
+        frame: Option<Frame<'_>>,
+        tau: &mut [f64],
+    ) -> Result<()> {
+        let (k, n) = (self.k, self.n);
+        check_joint_args(n, t, dt, q, dq, tau)?;
+        self.desired.points(t, k, &mut self.yd, &mut self.ydd);
+        let sample = match frame {
+            Some(f) => {
+                corner_points(k, f.corners, &mut self.pts)?;
+                Some((f.t_capture, &self.pts[..k]))
+            }
+            None => None,
+        };
+        let out = self
+            .ctl
+            .step(t, dt, q, dq, sample, &self.yd[..k], &self.ydd[..k])?;
+        tau.copy_from_slice(&out.as_slice()[..n]);
+        self.q[..n].copy_from_slice(q);
+        let mut d = [0.0; 2 * K_MAX];
+        for i in 0..k {
+            d[2 * i] = self.yd[i].x;
+            d[2 * i + 1] = self.yd[i].y;
+        }
+        self.tel.set_desired(&d[..2 * k]);
+        Ok(())
+    }
+
+    fn last_telemetry(&self) -> &Telemetry {
+        &self.tel
+    }
+
+    fn telemetry(&mut self) -> &Telemetry {
+        let n = self.n;
+        let q = self.q;
+        self.tel.lyapunov = self
+            .ctl
+            .lyapunov(&q[..n], &self.theta_true, &self.phi_true)
+            .unwrap_or(f64::NAN);
+        let st = self.ctl.status();
+        self.tel.vision_ok = st.vision_ok;
+        self.tel.saturated = st.saturated;
+        let wl = self.ctl.kinematic();
+        self.tel.set_estimates(wl.theta_hat().as_slice());
+        let m34 = wl.model().m34;
+        let mt = m_from_theta(&self.theta_true, m34);
+        let me = m_from_theta(wl.theta_hat(), m34);
+        self.tel.estimate_error = (me / me.norm() - mt / mt.norm()).norm();
+        &self.tel
+    }
+}
