@@ -565,8 +565,7 @@ def synthetic_inputs(scenario: dict, steps: int, frame_every: int = 17) -> list[
     initial configuration and, every ``frame_every`` periods, a frame (captured 10 ms earlier)
     of a marker quadrilateral drifting and growing in the image."""
     dt = scenario.get("dt", 1e-3)
-    th0 = np.array(scenario["robot"]["initial_theta"], dtype=float)
-    q0 = SEED_SIGN * th0
+    q0 = np.array(scenario["robot"]["initial_q"], dtype=float)
     cam = scenario["camera"]
     cx, cy = cam["width"] / 2.0, cam["height"] / 2.0
     out = []

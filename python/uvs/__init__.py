@@ -3,6 +3,7 @@
 from uvs import gen3, leite, robots, scenarios, wang_liu
 from uvs._core import __version__
 from uvs.control import (
+    ControllerError,
     IbvsController,
     LeiteController,
     ScenarioController,
@@ -13,6 +14,7 @@ from uvs.robot import Robot
 
 __all__ = [
     "__version__",
+    "ControllerError",
     "gen3",
     "leite",
     "robots",

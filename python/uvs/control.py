@@ -10,27 +10,27 @@ explicit gains.
 
 from __future__ import annotations
 
-import json
 from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
 
 from uvs import _core, scenarios
-from uvs.robots import gen3_urdf
 
-
-def _urdf_text(scenario: Mapping) -> str:
-    return Path(gen3_urdf(scenario["robot"]["variant"])).read_text()
+#: Raised by a controller that cannot continue from valid arguments (a subclass of RuntimeError).
+ControllerError = _core.ControllerError
+ControllerError.__module__ = "uvs"
 
 
 class ScenarioController:
     """One scenario's controller (1 kHz, allocation-free in Rust).
 
-    ``step(t, q, dq, frame=None)`` takes the time, the URDF angles and velocities of the active
-    joints (joint_1, joint_2, joint_4, joint_6) and the newest camera frame — ``None``, or
-    ``(t_capture, corners)`` with the marker's corners (4, 2) in px, ordered top-left,
-    top-right, bottom-right, bottom-left — and returns the saturated joint torques (4,).
+    ``step(t, q, dq, frame=None)`` takes the time, the URDF angles and velocities of the
+    scenario's active joints (``robot.active_joints``; for the reduced Gen3 joint_1, joint_2,
+    joint_4, joint_6) and the newest camera frame — ``None``, or ``(t_capture, corners)`` with the
+    marker's corners (4, 2) in px, ordered top-left, top-right, bottom-right, bottom-left — and
+    returns the saturated joint torques (n,). Bad arguments raise ``ValueError``; a law that
+    cannot continue raises :class:`ControllerError`.
     """
 
     kind: str | None = None
@@ -42,16 +42,42 @@ class ScenarioController:
                 f"scenario: controller kind is {sc['controller']['kind']!r}, expected {self.kind!r}"
             )
         self.scenario = sc
-        self._c = _core.SimController(json.dumps(sc), _urdf_text(sc))
+        self.native = scenarios.native(sc)
+        self._c = _core.SimController(self.native, scenarios.urdf_text(sc))
 
     def step(self, t: float, q, dq, frame=None) -> np.ndarray:
-        """Joint torques (4,) for one control period."""
+        """Joint torques (n,) for one control period."""
         return self._c.step(t, q, dq, frame)
 
     @property
     def state(self) -> dict:
-        """vision_ok, desired, estimates, estimate_error, lyapunov, tau (and the observer)."""
+        """vision_ok, saturated, desired, estimates (and estimate_names), estimate_error,
+        lyapunov, tau (and the observer for Leite)."""
         return self._c.state()
+
+    @property
+    def dof(self) -> int:
+        """Number of active joints."""
+        return self._c.dof
+
+    @property
+    def joint_names(self) -> list[str]:
+        """The active joints (URDF names), in order."""
+        return self._c.joint_names
+
+    @property
+    def q0(self) -> np.ndarray:
+        """The scenario's initial joint angles (URDF convention)."""
+        return self._c.q0
+
+    @property
+    def tau_limit(self) -> np.ndarray:
+        """Torque limits of the active joints (``robot.tau_limit`` or the URDF efforts)."""
+        return self._c.tau_limit
+
+    def metrics_accumulator(self, steps: int):
+        """The closed-loop metrics of a run of ``steps`` periods (the Rust plant's own)."""
+        return self._c.metrics_accumulator(steps)
 
     @property
     def controller_kind(self) -> str:
@@ -105,10 +131,11 @@ def run_rust(scenario: str | Path | Mapping, duration: float | None = None):
     desired, error_px, area_error, estimates, estimate_error, lyapunov, vision_ok, corners,
     observer_error) to arrays with one row per logged step."""
     sc = scenarios.load(scenario)
-    return _core.sim_run(json.dumps(sc), _urdf_text(sc), duration)
+    return _core.sim_run(scenarios.native(sc), scenarios.urdf_text(sc), duration)
 
 
 __all__ = [
+    "ControllerError",
     "IbvsController",
     "LeiteController",
     "ScenarioController",

@@ -184,7 +184,8 @@ class LabRun:
         worker: str = "none",
         vision: str = "render",
     ) -> None:
-        from uvs.robots import GEN3_ACTIVE, GEN3_LOCKED, gen3_urdf, seed_to_urdf
+        import uvs
+        from uvs.robots import lab_urdf
         from uvs.sim import CameraSpec, CameraStream, World, attach_marker
         from uvs.sim.marker import MARKER_SIZE
 
@@ -193,6 +194,7 @@ class LabRun:
         self.vision = vision
         if not isinstance(scenario, Mapping):
             raise ValueError(f"scenario must be a dict, got {type(scenario).__name__}")
+        scenario = uvs.scenarios.validate(scenario)  # the canonical keys, defaults filled in
         self.scenario = scenario
         robot = _section(scenario, "robot")
         cam_cfg = _section(scenario, "camera")
@@ -208,7 +210,6 @@ class LabRun:
         if self.log_every < 1:
             raise ValueError("scenario.log_every must be >= 1")
         self.seed = int(scenario.get("seed", 0) if seed is None else seed)
-        variant = str(robot.get("variant", "kinova"))
         if float(robot.get("payload_kg", 0.0)) != 0.0:
             raise ValueError(
                 "robot.payload_kg: the PyBullet plant has no payload model yet (use --plant rust)"
@@ -218,13 +219,24 @@ class LabRun:
             raise ValueError(
                 f"robot.marker_side: the lab's marker texture is {MARKER_SIZE} m, got {marker_side}"
             )
-        target_link = str(robot.get("target_link", "target_link"))
-        self.tau_limit = np.asarray(robot.get("tau_limit", (39.0, 39.0, 39.0, 9.0)), np.float64)
-        if self.tau_limit.shape != (4,):
-            raise ValueError("robot.tau_limit must hold 4 values")
-        self.q0 = seed_to_urdf(robot["initial_theta"])
-        self.urdf = gen3_urdf(variant, locked=GEN3_LOCKED)
-        self.active = tuple(GEN3_ACTIVE)
+        if controller is None:
+            controller = uvs.ScenarioController(scenario)
+        self.ctl = controller
+        # The scenario's own law gives the joints, limits and metrics when a user's controller
+        # object does not (it only needs step, state, kind and points).
+        ref = (
+            controller
+            if hasattr(controller, "metrics_accumulator")
+            else uvs.ScenarioController(scenario)
+        )
+        self._metrics_source = ref
+        self.active = tuple(ref.joint_names)
+        n = len(self.active)
+        self.tau_limit = np.asarray(ref.tau_limit, np.float64)
+        if self.tau_limit.shape != (n,):
+            raise ValueError(f"robot.tau_limit must hold {n} values")
+        self.q0 = np.asarray(robot["initial_q"], dtype=np.float64)
+        self.urdf, marker_link = lab_urdf(robot)
         self.occlude = [(float(a), float(b)) for a, b in occlude]
         for a, b in self.occlude:
             if not (0 <= a < b):
@@ -238,13 +250,16 @@ class LabRun:
         )
         self.cam = None
         try:
-            self.marker = attach_marker(self.world, target_link)
-            z_cfg = float(robot.get("marker_z", self.marker.face_z))
-            if abs(z_cfg - self.marker.face_z) > 1e-9:
-                raise ValueError(
-                    f"robot.marker_z: the plate mesh puts the marker face at "
-                    f"{self.marker.face_z} m, the scenario says {z_cfg} m"
-                )
+            self.marker = attach_marker(self.world, marker_link)
+            if marker_link == "target_link":  # the Gen3's own plate: the scenario must match it
+                off = np.asarray(robot.get("marker_offset") or (0, 0, self.marker.face_z))
+                rpy = np.asarray(robot.get("marker_rpy") or (0, 0, 0))
+                if np.abs(off - (0, 0, self.marker.face_z)).max() > 1e-9 or np.abs(rpy).max():
+                    raise ValueError(
+                        f"robot.marker_offset: the Gen3 plate puts the marker face at "
+                        f"(0, 0, {self.marker.face_z}) m, unrotated; the scenario says "
+                        f"{off.tolist()}, rpy {rpy.tolist()}"
+                    )
             self.world.reset(self.q0)
             self.spec = CameraSpec.from_dict(dict(cam_cfg))
             if vision == "render":
@@ -258,13 +273,8 @@ class LabRun:
                 self._occluder = self.world.add_box(
                     (0.04, 0.04, 0.04), self._parking, rgba=(0.15, 0.15, 0.2, 1.0)
                 )
-            if controller is None:
-                import uvs
-
-                controller = uvs.ScenarioController(dict(scenario))
-            self.ctl = controller
             kind = getattr(controller, "controller_kind", None) or getattr(controller, "kind", None)
-            if kind not in ("leite", "wang-liu", "ibvs"):
+            if not isinstance(kind, str):
                 raise ValueError(f"controller: unknown kind {kind!r}")
             self.kind = str(kind)
             self.points = int(getattr(controller, "points", 1))
@@ -313,26 +323,29 @@ class LabRun:
         log_image_hz: float = 30.0,
         log_robot_hz: float = 30.0,
     ) -> dict[str, Any]:
-        from uvs.sim import diagonal_intersection, polygon_area
+        from uvs.sim import diagonal_intersection
 
         w, cam, ctl = self.world, self.cam, self.ctl
         kind = self.kind
         steps = self.steps
+        n = len(self.active)
         last_from = int(steps * (1.0 - LAST_FRACTION))
         n_log = steps // self.log_every + 1
+        # The Rust plant's metrics, computed by the same code (uvs_core::sim::metrics).
+        acc = self._metrics_source.metrics_accumulator(steps)
         logs = {
             "t": np.zeros(n_log),
-            "q": np.zeros((n_log, 4)),
-            "dq": np.zeros((n_log, 4)),
-            "tau": np.zeros((n_log, 4)),
+            "q": np.zeros((n_log, n)),
+            "dq": np.zeros((n_log, n)),
+            "tau": np.zeros((n_log, n)),
             "error_px": np.zeros(n_log),
             "area_error": np.zeros(n_log),
             "vision_ok": np.zeros(n_log),
             "corners": np.zeros((n_log, 4, 2)),
         }
         li = 0
-        sq_sum, n_last, max_last, area_last = 0.0, 0, 0.0, 0.0
-        max_tau, within, saturated = 0.0, True, 0
+        px = self.true_corners_px()
+        desired = np.asarray(ctl.state["desired"], dtype=np.float64)
         t_phys = t_ctl = t_cam = t_log = t_truth = 0.0
         img_period = 1.0 / log_image_hz if log_image_hz > 0 else math.inf
         rob_period = 1.0 / log_robot_hz if log_robot_hz > 0 else math.inf
@@ -374,39 +387,24 @@ class LabRun:
             t0 = time.perf_counter()
             try:
                 tau = np.asarray(ctl.step(t, q, dq, frame), dtype=np.float64)
-            except ValueError as exc:  # the controller gave up (e.g. estimated depth <= 0)
+            except (ValueError, RuntimeError) as exc:  # the law gave up (ControllerError)
                 self._event(t, f"controller error: {exc}", dashboard)
                 raise RuntimeError(
                     f"{self.name}: the {kind} controller failed at t = {t:.3f} s: {exc}"
                 ) from exc
             t_ctl += time.perf_counter() - t0
-            if tau.shape != (4,) or not np.all(np.isfinite(tau)):
+            if tau.shape != (n,) or not np.all(np.isfinite(tau)):
                 raise RuntimeError(f"controller returned a bad torque {tau!r} at t = {t}")
-            atau = np.abs(tau)
-            max_tau = max(max_tau, float(atau.max()))
-            if np.any(atau > self.tau_limit * (1 + 1e-12)):
-                within = False
-            if np.any(atau >= self.tau_limit * (1 - 1e-12)):
-                saturated += 1
             is_log = step % self.log_every == 0
             if step >= last_from or is_log:
                 t0 = time.perf_counter()
                 px = self.true_corners_px()
                 centre = diagonal_intersection(px)
-                area = polygon_area(px)
                 st = ctl.state
-                des_pts, des_area = _desired(st, kind, self.points)
-                if des_pts.shape[0] == 1:
-                    err = float(np.linalg.norm(centre - des_pts[0]))
-                else:
-                    err = float(np.sqrt(np.mean(np.sum((px - des_pts) ** 2, axis=1))))
-                area_err = abs(area - des_area) / des_area if des_area else 0.0
+                desired = np.asarray(st["desired"], dtype=np.float64)
+                des_pts, _ = _desired(st, kind, self.points)
+                err, area_err = acc.record(step, px, desired, tau)
                 t_truth += time.perf_counter() - t0
-                if step >= last_from:
-                    sq_sum += err * err
-                    n_last += 1
-                    max_last = max(max_last, err)
-                    area_last = max(area_last, area_err)
                 if is_log and li < n_log:
                     logs["t"][li] = t
                     logs["q"][li] = q
@@ -437,6 +435,9 @@ class LabRun:
                                 t, "marker_corners", self.marker.corners_world(w)
                             )
                         t_log += time.perf_counter() - t0
+            else:
+                # torque statistics (the tracking error counts only in the last 20 %)
+                acc.record(step, px, desired, tau)
             # frames for the dashboard (decimated), drawn in the renderer's pixel frame
             if dashboard is not None and pending:
                 t0 = time.perf_counter()
@@ -471,17 +472,18 @@ class LabRun:
             if isinstance(self.cam.detector, _TimedDetector)
             else float("nan")
         )
+        core = acc.summary(wall, self.duration)
         m = {
             "scenario": self.name,
             "plant": "pybullet",
             "controller": kind,
             "duration_s": self.duration,
-            "rms_px_last": math.sqrt(sq_sum / n_last) if n_last else 0.0,
-            "max_px_last": max_last,
-            "area_err_rel_last": area_last if kind == "leite" else None,
-            "max_abs_torque": max_tau,
-            "torque_within_limits": within,
-            "saturated_steps": saturated,
+            "rms_px_last": core["rms_px_last"],
+            "max_px_last": core["max_px_last"],
+            "area_err_rel_last": core["area_err_rel_last"] if kind == "leite" else None,
+            "max_abs_torque": core["max_abs_torque"],
+            "torque_within_limits": core["torque_within_limits"],
+            "saturated_steps": core["saturated_steps"],
             "steps": steps,
             "frames": cam.frames_captured,
             "frames_delivered": frames_delivered,

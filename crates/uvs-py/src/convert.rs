@@ -146,3 +146,50 @@ pub fn to_py_dmatrix<'py>(
 ) -> Bound<'py, PyArray2<f64>> {
     Array2::from_shape_fn((rows, cols), |(i, j)| data[i * cols + j]).into_pyarray(py)
 }
+
+/// A finite vector of exactly `n ≤ N` numbers into fixed storage (no allocation for lists,
+/// tuples and float64 arrays): the joint-state arguments of the 1 kHz calls.
+pub fn fixed_vector<const N: usize>(
+    name: &str,
+    obj: &Bound<'_, PyAny>,
+    n: usize,
+) -> PyResult<[f64; N]> {
+    let mut out = [0.0; N];
+    let wrong =
+        |got: String| PyValueError::new_err(format!("{name}: expected shape ({n},), got {got}"));
+    if n > N {
+        return Err(PyValueError::new_err(format!(
+            "{name}: at most {N} entries"
+        )));
+    }
+    if let Ok(arr) = obj.extract::<numpy::PyReadonlyArray1<'_, f64>>() {
+        let v = arr.as_array();
+        if v.len() != n {
+            return Err(wrong(format!("({},)", v.len())));
+        }
+        for (o, x) in out.iter_mut().zip(v.iter()) {
+            *o = *x;
+        }
+    } else if (obj.is_instance_of::<PyList>() || obj.is_instance_of::<PyTuple>())
+        && obj.len().is_ok_and(|l| l == n)
+        && obj
+            .try_iter()
+            .map(|it| {
+                it.zip(out.iter_mut())
+                    .all(|(x, o)| x.and_then(|x| x.extract::<f64>()).map(|x| *o = x).is_ok())
+            })
+            .unwrap_or(false)
+    {
+    } else {
+        let arr = f64_array(name, obj)?;
+        let v = arr.as_array();
+        if v.ndim() != 1 || v.len() != n {
+            return Err(wrong(format!("{:?}", v.shape())));
+        }
+        for (o, x) in out.iter_mut().zip(v.iter()) {
+            *o = *x;
+        }
+    }
+    check_all_finite(name, out[..n].iter().copied())?;
+    Ok(out)
+}

@@ -1,40 +1,119 @@
-//! `uvs._core` bindings of `uvs_core::sim`: scenario validation, the `ScenarioController` that
-//! both plants drive, and batch runs on the Rust plant. Scenarios cross the boundary as JSON.
+//! `uvs._core` bindings of `uvs_core::sim`: the parsed `Scenario`, the `SimController` that both
+//! plants drive, the metrics accumulator both plants use, and runs on the Rust plant.
+//!
+//! Errors: bad arguments are `ValueError`s naming the argument (checked here, at the boundary);
+//! a law that cannot produce a torque from valid arguments raises `ControllerError` (a
+//! `RuntimeError`).
 
-use crate::convert::{core_err, to_py_dmatrix, vector};
-use nalgebra::{Vector2, Vector4};
+use crate::convert::{core_err, fixed_vector, to_py_dmatrix};
+use nalgebra::Vector2;
 use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray2};
-use pyo3::exceptions::PyValueError;
+use pyo3::create_exception;
+use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
-use pyo3::types::{PyDict, PyTuple};
+use pyo3::types::{PyDict, PyList, PyTuple};
+use uvs_core::control::servo::Features;
+use uvs_core::sim::metrics::{Metrics, MetricsAccumulator};
 use uvs_core::sim::runner::{self, ScenarioController};
 use uvs_core::sim::scenario::Scenario;
+use uvs_core::wang_liu::N_MAX;
 
-fn parse(json: &str) -> PyResult<Scenario> {
-    let s: Scenario =
-        serde_json::from_str(json).map_err(|e| PyValueError::new_err(format!("scenario: {e}")))?;
-    s.validate().map_err(core_err)?;
-    Ok(s)
+create_exception!(
+    _core,
+    ControllerError,
+    PyRuntimeError,
+    "A control law cannot continue from valid arguments (e.g. a singular configuration)."
+);
+
+/// A scenario parsed, normalised and validated once by Rust.
+#[pyclass(name = "Scenario", module = "uvs._core", frozen, skip_from_py_object)]
+#[derive(Clone)]
+pub struct PyScenario {
+    pub inner: Scenario,
+}
+
+#[pymethods]
+impl PyScenario {
+    /// Parses a scenario from its JSON text (what `uvs.scenarios` sends).
+    #[staticmethod]
+    fn from_json(text: &str) -> PyResult<Self> {
+        Ok(PyScenario {
+            inner: Scenario::from_json(text).map_err(core_err)?,
+        })
+    }
+    /// Parses a scenario from a TOML document.
+    #[staticmethod]
+    fn from_toml(text: &str) -> PyResult<Self> {
+        Ok(PyScenario {
+            inner: Scenario::from_toml(text).map_err(core_err)?,
+        })
+    }
+    /// The normalised scenario as JSON.
+    fn to_json(&self) -> PyResult<String> {
+        self.inner.to_json().map_err(core_err)
+    }
+    /// The normalised scenario as TOML.
+    fn to_toml(&self) -> PyResult<String> {
+        self.inner.to_toml().map_err(core_err)
+    }
+    #[getter]
+    fn name(&self) -> &str {
+        &self.inner.name
+    }
+    #[getter]
+    fn controller_kind(&self) -> &str {
+        self.inner.controller_kind()
+    }
+    #[getter]
+    fn dt(&self) -> f64 {
+        self.inner.dt
+    }
+    fn __repr__(&self) -> String {
+        format!(
+            "Scenario(name={:?}, controller={:?}, robot={:?})",
+            self.inner.name,
+            self.inner.controller_kind(),
+            self.inner.robot.urdf_name()
+        )
+    }
+}
+
+fn scenario_arg(obj: &Bound<'_, PyAny>) -> PyResult<Scenario> {
+    if let Ok(s) = obj.cast::<PyScenario>() {
+        return Ok(s.get().inner.clone());
+    }
+    if let Ok(text) = obj.extract::<&str>() {
+        return Scenario::from_json(text).map_err(core_err);
+    }
+    Err(PyValueError::new_err(
+        "scenario: expected a uvs._core.Scenario or its JSON text",
+    ))
 }
 
 /// Validates a scenario (JSON) and returns it with every default filled in, as JSON.
 #[pyfunction]
 fn sim_scenario_normalize(json: &str) -> PyResult<String> {
-    let s = parse(json)?;
-    serde_json::to_string(&s).map_err(|e| PyValueError::new_err(format!("scenario: {e}")))
+    Scenario::from_json(json)
+        .and_then(|s| s.to_json())
+        .map_err(core_err)
 }
 
 /// A scenario (JSON) as a TOML document with every default filled in.
 #[pyfunction]
 fn sim_scenario_to_toml(json: &str) -> PyResult<String> {
-    parse(json)?.to_toml().map_err(core_err)
+    Scenario::from_json(json)
+        .and_then(|s| s.to_toml())
+        .map_err(core_err)
 }
 
-/// Parses a TOML scenario, returning normalised JSON.
+/// The registered control laws: [(kind, summary)].
 #[pyfunction]
-fn sim_scenario_from_toml(text: &str) -> PyResult<String> {
-    let s = Scenario::from_toml(text).map_err(core_err)?;
-    serde_json::to_string(&s).map_err(|e| PyValueError::new_err(format!("scenario: {e}")))
+fn sim_laws() -> Vec<(&'static str, &'static str)> {
+    uvs_core::control::registry::Registry::builtin()
+        .entries()
+        .iter()
+        .map(|e| (e.kind, e.summary))
+        .collect()
 }
 
 /// One scenario's controller (see `uvs.ScenarioController`).
@@ -42,7 +121,31 @@ fn sim_scenario_from_toml(text: &str) -> PyResult<String> {
 pub struct SimController {
     inner: ScenarioController,
     dt: f64,
-    buf: Vec<f64>,
+}
+
+fn corners_arg(name: &str, item: &Bound<'_, PyAny>) -> PyResult<[Vector2<f64>; 4]> {
+    let bad = || PyValueError::new_err(format!("{name}: expected corners of shape (4, 2)"));
+    let mut corners = [Vector2::zeros(); 4];
+    if let Ok(arr) = item.extract::<PyReadonlyArray2<'_, f64>>() {
+        let v = arr.as_array();
+        if v.shape() != [4, 2] {
+            return Err(bad());
+        }
+        for (i, c) in corners.iter_mut().enumerate() {
+            *c = Vector2::new(v[[i, 0]], v[[i, 1]]);
+        }
+    } else {
+        let m = crate::convert::matrix::<4, 2>(name, item)?;
+        for (i, c) in corners.iter_mut().enumerate() {
+            *c = Vector2::new(m[(i, 0)], m[(i, 1)]);
+        }
+    }
+    if corners.iter().any(|c| !c.x.is_finite() || !c.y.is_finite()) {
+        return Err(PyValueError::new_err(format!(
+            "{name}: corners contain a non-finite value"
+        )));
+    }
+    Ok(corners)
 }
 
 fn frame_arg(frame: &Bound<'_, PyAny>) -> PyResult<Option<(f64, [Vector2<f64>; 4])>> {
@@ -59,44 +162,52 @@ fn frame_arg(frame: &Bound<'_, PyAny>) -> PyResult<Option<(f64, [Vector2<f64>; 4
     if !ts.is_finite() {
         return Err(PyValueError::new_err("frame: t_capture is not finite"));
     }
-    let item = tup.get_item(1)?;
-    let mut corners = [Vector2::zeros(); 4];
-    if let Ok(arr) = item.extract::<PyReadonlyArray2<'_, f64>>() {
-        let v = arr.as_array();
-        if v.shape() != [4, 2] {
-            return Err(bad());
-        }
-        for (i, c) in corners.iter_mut().enumerate() {
-            *c = Vector2::new(v[[i, 0]], v[[i, 1]]);
-        }
-    } else {
-        let m = crate::convert::matrix::<4, 2>("frame", &item)?;
-        for (i, c) in corners.iter_mut().enumerate() {
-            *c = Vector2::new(m[(i, 0)], m[(i, 1)]);
-        }
-    }
-    if corners.iter().any(|c| !c.x.is_finite() || !c.y.is_finite()) {
+    let corners = corners_arg("frame", &tup.get_item(1)?)?;
+    if uvs_core::sim::camera::quad_centroid(&corners).is_none() {
         return Err(PyValueError::new_err(
-            "frame: corners contain a non-finite value",
+            "frame: degenerate marker corners (no two diagonals cross)",
         ));
     }
     Ok(Some((ts, corners)))
 }
 
+fn telemetry_dict<'py>(
+    py: Python<'py>,
+    sc: &mut ScenarioController,
+) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    let tau = PyArray1::from_slice(py, sc.tau());
+    let names = sc.estimate_names();
+    let tel = sc.telemetry();
+    d.set_item("vision_ok", tel.vision_ok)?;
+    d.set_item("saturated", tel.saturated)?;
+    d.set_item("desired", PyArray1::from_slice(py, tel.desired()))?;
+    d.set_item("estimates", PyArray1::from_slice(py, tel.estimates()))?;
+    d.set_item("estimate_names", PyList::new(py, names)?)?;
+    d.set_item("estimate_error", tel.estimate_error)?;
+    d.set_item("lyapunov", tel.lyapunov)?;
+    d.set_item("tau", tau)?;
+    if let Some(p) = tel.p_hat_xy {
+        d.set_item(
+            "observer_error",
+            PyArray1::from_slice(py, &tel.observer_error),
+        )?;
+        d.set_item("p_hat_xy", PyArray1::from_slice(py, &p))?;
+    }
+    Ok(d)
+}
+
 #[pymethods]
 impl SimController {
+    /// `scenario`: a `Scenario` (or its JSON text); `urdf`: the text of its URDF.
     #[new]
-    fn new(scenario_json: &str, urdf: &str) -> PyResult<Self> {
-        let s = parse(scenario_json)?;
+    fn new(scenario: &Bound<'_, PyAny>, urdf: &str) -> PyResult<Self> {
+        let s = scenario_arg(scenario)?;
         let inner = ScenarioController::new(&s, urdf).map_err(core_err)?;
-        Ok(SimController {
-            inner,
-            dt: s.dt,
-            buf: vec![0.0; 32],
-        })
+        Ok(SimController { inner, dt: s.dt })
     }
 
-    /// Torques (4,) for time `t`, joint state `q`, `dq` (4,) and the newest frame.
+    /// Torques (n,) for time `t`, joint state `q`, `dq` (n,) and the newest frame.
     #[pyo3(signature = (t, q, dq, frame=None))]
     fn step<'py>(
         &mut self,
@@ -109,32 +220,72 @@ impl SimController {
         if !t.is_finite() {
             return Err(PyValueError::new_err("t: not finite"));
         }
-        let q: Vector4<f64> = vector::<4>("q", q)?;
-        let dq: Vector4<f64> = vector::<4>("dq", dq)?;
+        let n = self.inner.dof();
+        let q: [f64; N_MAX] = fixed_vector("q", q, n)?;
+        let dq: [f64; N_MAX] = fixed_vector("dq", dq, n)?;
         let frame = match frame {
             Some(f) => frame_arg(f)?,
             None => None,
         };
         let tau = self
             .inner
-            .step(t, self.dt, &q, &dq, frame.as_ref().map(|(ts, c)| (*ts, c)))
-            .map_err(core_err)?;
-        Ok(PyArray1::from_slice(py, tau.as_slice()))
+            .step(
+                t,
+                self.dt,
+                &q[..n],
+                &dq[..n],
+                frame.as_ref().map(|(ts, c)| (*ts, c)),
+            )
+            .map_err(|e| ControllerError::new_err(e.to_string()))?;
+        Ok(PyArray1::from_slice(py, tau))
     }
 
     #[getter]
     fn kind(&self) -> &'static str {
-        self.inner.kind().name()
+        self.inner.kind()
     }
 
+    /// Number of image points the law uses (1 for Leite's centroid and area).
     #[getter]
     fn points(&self) -> usize {
         self.inner.points()
     }
 
+    /// Number of active joints.
+    #[getter]
+    fn dof(&self) -> usize {
+        self.inner.dof()
+    }
+
     #[getter]
     fn dt(&self) -> f64 {
         self.dt
+    }
+
+    /// The active joints' names (URDF), in order.
+    #[getter]
+    fn joint_names(&self) -> Vec<String> {
+        self.inner.model().joint_names().to_vec()
+    }
+
+    /// The initial joint angles (URDF convention).
+    #[getter]
+    fn q0<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        PyArray1::from_slice(py, self.inner.q0())
+    }
+
+    /// The torque limits of the active joints.
+    #[getter]
+    fn tau_limit<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        PyArray1::from_slice(py, self.inner.tau_limit())
+    }
+
+    /// The marker's corners in the tip link's frame (4, 3).
+    #[getter]
+    fn marker_corners<'py>(&self, py: Python<'py>) -> Bound<'py, numpy::PyArray2<f64>> {
+        let c = self.inner.marker_corners();
+        let flat: Vec<f64> = c.iter().flatten().copied().collect();
+        to_py_dmatrix(py, 4, 3, &flat)
     }
 
     /// The camera model of the scenario: (K (3,3), R_cw (3,3), t_cw (3,), M (3,4)).
@@ -152,59 +303,30 @@ impl SimController {
         )
     }
 
-    /// Everything readable after the last step.
+    /// The law's telemetry after the last step: vision_ok, saturated, desired, estimates (and
+    /// their names), estimate_error, lyapunov, tau (and the observer for Leite).
     fn state<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        let d = PyDict::new(py);
-        d.set_item("vision_ok", self.inner.vision_ok())?;
-        let n = self.inner.desired(&mut self.buf);
-        d.set_item("desired", PyArray1::from_slice(py, &self.buf[..n]))?;
-        let n = self.inner.estimates(&mut self.buf);
-        d.set_item("estimates", PyArray1::from_slice(py, &self.buf[..n]))?;
-        d.set_item("estimate_error", self.inner.estimate_error())?;
-        d.set_item("lyapunov", self.inner.lyapunov())?;
-        d.set_item("tau", PyArray1::from_slice(py, self.inner.tau().as_slice()))?;
-        if let Some((e_o, p_hat)) = self.inner.observer() {
-            d.set_item("observer_error", PyArray1::from_slice(py, e_o.as_slice()))?;
-            d.set_item("p_hat_xy", PyArray1::from_slice(py, p_hat.as_slice()))?;
-        }
-        Ok(d)
+        telemetry_dict(py, &mut self.inner)
+    }
+
+    /// A metrics accumulator for a run of `steps` periods of this law.
+    fn metrics_accumulator(&self, steps: usize) -> PyResult<SimMetrics> {
+        Ok(SimMetrics {
+            inner: MetricsAccumulator::new(self.inner.features(), steps, self.inner.tau_limit())
+                .map_err(core_err)?,
+            features: self.inner.features(),
+        })
     }
 }
 
-/// Runs a scenario on the Rust plant: (logs {name: (rows, width) array}, metrics dict).
-#[pyfunction]
-#[pyo3(signature = (scenario_json, urdf, duration=None))]
-fn sim_run<'py>(
-    py: Python<'py>,
-    scenario_json: &str,
-    urdf: &str,
-    duration: Option<f64>,
-) -> PyResult<Bound<'py, PyTuple>> {
-    let s = parse(scenario_json)?;
-    if let Some(d) = duration {
-        if !(d.is_finite() && d > 0.0) {
-            return Err(PyValueError::new_err("duration: must be positive"));
-        }
-    }
-    let out = py
-        .detach(|| runner::run(&s, urdf, duration))
-        .map_err(core_err)?;
-    let logs = PyDict::new(py);
-    for c in &out.channels {
-        let rows = c
-            .data
-            .len()
-            .checked_div(c.width)
-            .unwrap_or_else(|| out.channel("t").map_or(0, |t| t.data.len()));
-        let arr = to_py_dmatrix(py, rows, c.width, &c.data);
-        let arr = if c.width == 1 {
-            arr.reshape([rows])?.into_any()
-        } else {
-            arr.into_any()
-        };
-        logs.set_item(c.name, arr)?;
-    }
-    let m = &out.metrics;
+/// The closed-loop metrics both plants compute (`uvs_core::sim::metrics`).
+#[pyclass(module = "uvs._core", unsendable)]
+pub struct SimMetrics {
+    inner: MetricsAccumulator,
+    features: Features,
+}
+
+fn metrics_dict<'py>(py: Python<'py>, m: &Metrics) -> PyResult<Bound<'py, PyDict>> {
     let md = PyDict::new(py);
     md.set_item("rms_px_last", m.rms_px_last)?;
     md.set_item("max_px_last", m.max_px_last)?;
@@ -217,14 +339,121 @@ fn sim_run<'py>(
     md.set_item("frames_lost", m.frames_not_visible)?;
     md.set_item("wall_s", m.wall_s)?;
     md.set_item("realtime_factor", m.realtime_factor)?;
+    Ok(md)
+}
+
+#[pymethods]
+impl SimMetrics {
+    /// Records period `step`: the true image of the marker's corners (4, 2), the law's desired
+    /// features and the torques. Returns `(error_px, area_error)`.
+    fn record(
+        &mut self,
+        step: usize,
+        corners_px: &Bound<'_, PyAny>,
+        desired: &Bound<'_, PyAny>,
+        tau: &Bound<'_, PyAny>,
+    ) -> PyResult<(f64, f64)> {
+        let px = corners_arg("corners_px", corners_px)?;
+        let w = self.features.width();
+        let d: [f64; 16] = fixed_vector("desired", desired, w)?;
+        let n = tau.len().unwrap_or(0);
+        let t: [f64; N_MAX] = fixed_vector("tau", tau, n)?;
+        Ok(self.inner.record(step, &px, &d[..w], &t[..n]))
+    }
+
+    /// The measured features of a true image: `[u, v, area]`, the centroid, or the 4 corners.
+    fn features_of<'py>(
+        &self,
+        py: Python<'py>,
+        corners_px: &Bound<'_, PyAny>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let px = corners_arg("corners_px", corners_px)?;
+        let mut out = Vec::with_capacity(8);
+        MetricsAccumulator::features_of(self.features, &px, &mut out);
+        Ok(PyArray1::from_slice(py, &out))
+    }
+
+    fn frame_captured(&mut self) {
+        self.inner.frame_captured();
+    }
+
+    fn frame_not_visible(&mut self) {
+        self.inner.frame_not_visible();
+    }
+
+    /// The summary after `wall_s` of wall time for `duration` simulated seconds.
+    fn summary<'py>(
+        &self,
+        py: Python<'py>,
+        wall_s: f64,
+        duration: f64,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        metrics_dict(py, &self.inner.snapshot(wall_s, duration))
+    }
+}
+
+/// Runs a scenario on the Rust plant: (logs {name: (rows, width) array}, metrics dict).
+#[pyfunction]
+#[pyo3(signature = (scenario, urdf, duration=None))]
+fn sim_run<'py>(
+    py: Python<'py>,
+    scenario: &Bound<'py, PyAny>,
+    urdf: &str,
+    duration: Option<f64>,
+) -> PyResult<Bound<'py, PyTuple>> {
+    let s = scenario_arg(scenario)?;
+    if let Some(d) = duration {
+        if !(d.is_finite() && d > 0.0) {
+            return Err(PyValueError::new_err("duration: must be positive"));
+        }
+        if (d / s.dt).round() > runner::MAX_STEPS as f64 {
+            return Err(PyValueError::new_err(format!(
+                "duration: {d} s is more than {} control periods of {} s",
+                runner::MAX_STEPS,
+                s.dt
+            )));
+        }
+    }
+    let out = py
+        .detach(|| runner::run(&s, urdf, duration))
+        .map_err(|e| match e {
+            uvs_core::UvsError::Model(_) => core_err(e),
+            uvs_core::UvsError::Domain {
+                arg: "duration", ..
+            } => core_err(e),
+            e => ControllerError::new_err(e.to_string()),
+        })?;
+    let logs = PyDict::new(py);
+    let rows = out.channel("t").map_or(0, |t| t.data.len());
+    for c in &out.channels {
+        let arr = to_py_dmatrix(py, rows, c.width, &c.data);
+        let arr = if c.width == 1 {
+            arr.reshape([rows])?.into_any()
+        } else {
+            arr.into_any()
+        };
+        logs.set_item(c.name, arr)?;
+    }
+    let md = metrics_dict(py, &out.metrics)?;
     PyTuple::new(py, [logs.into_any(), md.into_any()])
 }
 
+/// The URDF angles of the reduced Gen3 from the seed's `[θ1, θ2, θ4, θ6]` (the one sign map).
+#[pyfunction]
+fn gen3_seed_to_urdf(theta: &Bound<'_, PyAny>) -> PyResult<[f64; 4]> {
+    let t = crate::convert::vector::<4>("theta", theta)?;
+    Ok(uvs_core::gen3::seed_to_urdf(&[t[0], t[1], t[2], t[3]]))
+}
+
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add("ControllerError", m.py().get_type::<ControllerError>())?;
+    m.add_class::<PyScenario>()?;
     m.add_class::<SimController>()?;
+    m.add_class::<SimMetrics>()?;
     m.add_function(wrap_pyfunction!(sim_scenario_normalize, m)?)?;
     m.add_function(wrap_pyfunction!(sim_scenario_to_toml, m)?)?;
-    m.add_function(wrap_pyfunction!(sim_scenario_from_toml, m)?)?;
+    m.add_function(wrap_pyfunction!(sim_laws, m)?)?;
     m.add_function(wrap_pyfunction!(sim_run, m)?)?;
+    m.add_function(wrap_pyfunction!(gen3_seed_to_urdf, m)?)?;
     Ok(())
 }

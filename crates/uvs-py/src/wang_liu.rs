@@ -720,6 +720,7 @@ impl PyWangLiu {
             qdot: &qd.as_slice()[..self.n],
             y_d: &yd,
             yd_dot: &ydv,
+            qdot_null: None,
         };
         self.inner.step(&inp, dt).map_err(core_err)
     }

@@ -24,9 +24,15 @@ from pathlib import Path
 
 import numpy as np
 
+from uvs import _core
 from uvs.robots import gen3_params
+from uvs.robots.urdf_tools import MARKER_LINK, builtin_names, lab_urdf, resolve_urdf
 
 __all__ = [
+    "MARKER_LINK",
+    "builtin_names",
+    "lab_urdf",
+    "resolve_urdf",
     "GEN3_ACTIVE",
     "GEN3_LOCKED",
     "GEN3_JOINTS",
@@ -44,9 +50,11 @@ GEN3_ACTIVE: tuple[str, ...] = ("joint_1", "joint_2", "joint_4", "joint_6")
 #: Locked joints of the reduced arm: the URDF angles matching the seed's (θ3, θ5, θ7) = 0.
 GEN3_LOCKED: dict[str, float] = {"joint_3": 0.0, "joint_5": 0.0, "joint_7": 0.0}
 
-# sign of q relative to θ, per joint (URDF q_i = sign_i θ_i)
-_SIGN7 = np.array([1.0, 1.0, 1.0, -1.0, 1.0, -1.0, 1.0])
-_SIGN4 = np.array([1.0, 1.0, -1.0, -1.0])
+# sign of q relative to θ, per joint (URDF q_i = sign_i θ_i): the one definition is in Rust
+# (`uvs_core::gen3::URDF_SIGN`, reduced joints θ1, θ2, θ4, θ6); joints 3, 5, 7 keep their sign.
+_SIGN4 = np.array(_core.gen3_seed_to_urdf([1.0, 1.0, 1.0, 1.0]))
+_SIGN7 = np.ones(7)
+_SIGN7[[0, 1, 3, 5]] = _SIGN4
 
 
 def _angles(name: str, value) -> np.ndarray:

@@ -70,9 +70,43 @@ def load(name_or_path: str | Path | Mapping, overrides: Mapping | None = None) -
             raise ValueError(f"scenario: no such file {p}") from exc
         except tomllib.TOMLDecodeError as exc:
             raise ValueError(f"scenario: {p}: {exc}") from exc
+        _resolve_relative_urdf(data, p.parent)
     if overrides:
         _merge(data, overrides)
     return validate(data)
+
+
+def _resolve_relative_urdf(data: dict, base: Path) -> None:
+    """A ``robot.urdf`` path relative to the scenario file becomes absolute."""
+    robot = data.get("robot")
+    if not isinstance(robot, dict) or not isinstance(robot.get("urdf"), str):
+        return
+    from uvs.robots.urdf_tools import builtin_names
+
+    name = robot["urdf"]
+    if name in builtin_names():
+        return
+    q = Path(name).expanduser()
+    if not q.is_absolute():
+        robot["urdf"] = str((base / q).resolve())
+
+
+def native(scenario: Mapping) -> _core.Scenario:
+    """The scenario parsed and validated once by Rust (what the controllers and runs take)."""
+    if isinstance(scenario, _core.Scenario):
+        return scenario
+    try:
+        text = json.dumps(scenario, allow_nan=False)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"scenario: not serialisable: {exc}") from exc
+    return _core.Scenario.from_json(text)
+
+
+def urdf_text(scenario: Mapping) -> str:
+    """The text of the scenario's URDF (``robot.urdf``: a built-in name or a path)."""
+    from uvs.robots.urdf_tools import resolve_urdf
+
+    return resolve_urdf(scenario["robot"].get("urdf", "gen3")).read_text()
 
 
 def to_toml(scenario: Mapping) -> str:
@@ -80,4 +114,20 @@ def to_toml(scenario: Mapping) -> str:
     return _core.sim_scenario_to_toml(json.dumps(scenario, allow_nan=False))
 
 
-__all__ = ["DEMO_DURATION_S", "DEMO_SCENARIO", "load", "names", "path", "to_toml", "validate"]
+def laws() -> list[tuple[str, str]]:
+    """The registered control laws: (``controller.kind``, summary)."""
+    return list(_core.sim_laws())
+
+
+__all__ = [
+    "DEMO_DURATION_S",
+    "DEMO_SCENARIO",
+    "laws",
+    "load",
+    "names",
+    "native",
+    "path",
+    "to_toml",
+    "urdf_text",
+    "validate",
+]
