@@ -94,15 +94,12 @@ fn build(ctx: &BuildContext<'_>, table: &toml::Table) -> Result<Box<dyn Servo>> 
             names.join(", ")
         )));
     }
-    let tr =
-        match ctx.desired.trajectory {
-            Trajectory::Translation(_) => (),
-            Trajectory::Circle(_) => return Err(UvsError::Model(
-                "scenario: the leite controller needs a translation trajectory (centroid and area)"
-                    .into(),
-            )),
-        };
-    let _ = tr;
+    if matches!(ctx.desired.trajectory, Trajectory::Circle(_)) {
+        return Err(UvsError::Model(
+            "scenario: the leite controller needs a translation trajectory (centroid and area)"
+                .into(),
+        ));
+    }
     let cam = ctx.camera;
     let e = s.estimates.camera_error;
     let axis = if g.optical_axis == "-z" {
