@@ -56,9 +56,13 @@ pub fn perturbed_dynamics(p: &[f64], e: f64, rng: &mut Rng) -> Vec<f64> {
 pub fn scenario_model(s: &Scenario, urdf: &str) -> Result<Model> {
     let r = &s.robot;
     let active = r.active();
+    let base = match &r.base_link {
+        Some(b) => b.clone(),
+        None => Model::urdf_root_link(urdf)?,
+    };
     Model::from_urdf_str(
         urdf,
-        &r.base_link,
+        &base,
         r.tip(),
         (!active.is_empty()).then_some(&active[..]),
         &r.locked_pairs(),

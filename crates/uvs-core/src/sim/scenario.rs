@@ -13,9 +13,6 @@ fn default_dt() -> f64 {
 fn default_log_every() -> usize {
     10
 }
-fn default_base_link() -> String {
-    "base_link".to_string()
-}
 fn default_marker_side() -> f64 {
     0.10
 }
@@ -66,8 +63,9 @@ pub struct Scenario {
 pub struct RobotConfig {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub urdf: Option<String>,
-    #[serde(default = "default_base_link")]
-    pub base_link: String,
+    /// The chain's first link (default: the URDF's root link).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub base_link: Option<String>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub tip_link: Option<String>,
     #[serde(default, skip_serializing_if = "Option::is_none")]

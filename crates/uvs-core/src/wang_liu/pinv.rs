@@ -14,11 +14,21 @@
 //! shapes the same damped operator. When `σ_min < singular_tol · σ_max` (numerically rank
 //! deficient: M̂ lost rank 3 or the arm is singular) [`Pinv::factor`] returns
 //! `UvsError::Singular` instead of a meaningless result.
+//!
+//! Structural rank. Feature points fixed on one rigid link move with that link's 6-D twist, so
+//! `rank Q̂ ≤ min(2k, n, 6)`: a 7-joint arm tracking four points has an 8×7 `Q̂` of rank 6. The
+//! factorisation keeps the [`MAX_RANK`] largest eigenvalues of the Gram matrix and drops the rest
+//! (their directions are the null space the rigid-body structure imposes); the result is then
+//! the exact Moore–Penrose inverse of the rank-6 `Q̂`, `(Q̂ᵀQ̂)⁺Q̂ᵀ`, and `I − Q̂⁺Q̂` is the joint
+//! null space a redundant arm's secondary task uses. For `min(2k, n) ≤ 6` nothing is dropped.
 
 use nalgebra::{SMatrix, SVector, SymmetricEigen};
 
 use super::{Dims, ImageVector, JointVector, PinvMatrix, QMatrix, N_MAX, R_MAX};
 use crate::error::{Result, UvsError};
+
+/// Largest rank of `Q̂` for points on one rigid link (the dimension of a twist).
+pub const MAX_RANK: usize = 6;
 
 /// Regularisation settings of [`Pinv`].
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -64,6 +74,8 @@ impl PinvConfig {
 pub struct Pinv {
     evals: SVector<f64, N_MAX>,
     evecs: SMatrix<f64, N_MAX, N_MAX>,
+    /// Eigen-directions dropped as structurally null (see the module doc).
+    dropped: [bool; N_MAX],
     mu2: f64,
     m: usize,
     tall: bool,
@@ -84,6 +96,7 @@ impl Pinv {
         Self {
             evals: SVector::zeros(),
             evecs: SMatrix::zeros(),
+            dropped: [false; N_MAX],
             mu2: 0.0,
             m: 0,
             tall: true,
@@ -134,14 +147,35 @@ impl Pinv {
         let eig = SymmetricEigen::try_new(g, f64::EPSILON, 1000).ok_or(UvsError::Singular {
             what: "eigen-decomposition of the Gram matrix failed",
         })?;
-        let mut lmin = f64::INFINITY;
-        let mut lmax = 0.0f64;
-        for j in 0..N_MAX {
+        // The eigen-directions of the used block, and which of them the structural rank drops.
+        let mut used = [false; N_MAX];
+        let mut dropped = [false; N_MAX];
+        for (j, u) in used.iter_mut().enumerate() {
             let mut w = 0.0;
             for a in 0..m {
                 w += eig.eigenvectors[(a, j)] * eig.eigenvectors[(a, j)];
             }
-            if w > 0.5 {
+            *u = w > 0.5;
+        }
+        let n_used = used.iter().filter(|u| **u).count();
+        for _ in MAX_RANK..n_used {
+            let mut jmin = None;
+            for j in 0..N_MAX {
+                if used[j]
+                    && !dropped[j]
+                    && jmin.is_none_or(|i: usize| eig.eigenvalues[j] < eig.eigenvalues[i])
+                {
+                    jmin = Some(j);
+                }
+            }
+            if let Some(j) = jmin {
+                dropped[j] = true;
+            }
+        }
+        let mut lmin = f64::INFINITY;
+        let mut lmax = 0.0f64;
+        for j in 0..N_MAX {
+            if used[j] && !dropped[j] {
                 let l = eig.eigenvalues[j].max(0.0);
                 lmin = lmin.min(l);
                 lmax = lmax.max(l);
@@ -162,6 +196,7 @@ impl Pinv {
         self.mu2 = (s0sq - lmin).max(0.0);
         self.evals = eig.eigenvalues;
         self.evecs = eig.eigenvectors;
+        self.dropped = dropped;
         self.m = m;
         self.tall = tall;
         self.rows = rows;
@@ -188,6 +223,9 @@ impl Pinv {
     fn gram_inv_apply(&self, v: &SVector<f64, N_MAX>) -> SVector<f64, N_MAX> {
         let mut out = SVector::<f64, N_MAX>::zeros();
         for j in 0..N_MAX {
+            if self.dropped[j] {
+                continue;
+            }
             let col = self.evecs.column(j);
             let mut d = 0.0;
             for a in 0..self.m {

@@ -179,6 +179,17 @@ fn build(ctx: &BuildContext<'_>, table: &toml::Table) -> Result<Box<dyn Servo>> 
     let mut scale = Theta::zeros();
     for p in &pts_local {
         let x = pose.apply_point(&Vector3::from(*p));
+        // A coordinate near zero (a point on a coordinate plane of the base frame) would give
+        // its parameters a vanishing Γ, i.e. an unbounded rate: floor each coordinate's
+        // magnitude at 10 % of the point's distance from the origin for the scaling.
+        let floor = 0.1 * x.norm();
+        let x = x.map(|c| {
+            if c.abs() >= floor {
+                c
+            } else {
+                floor.copysign(c)
+            }
+        });
         let y = cam
             .project(&x)
             .unwrap_or_else(|| Vector2::new(cam.cx, cam.cy));
