@@ -65,26 +65,32 @@ def leite_run(tmp_path_factory):
     return m, rrd, mpath
 
 
-def test_pybullet_plant_matches_rust_plant_with_ideal_vision():
+@pytest.mark.parametrize("name", uvs.scenarios.names())
+def test_pybullet_plant_matches_rust_plant_with_ideal_vision(name):
     """The same ScenarioController on both plants, frames from the exact projection: PyBullet's
-    Gen3 (URDF inertias, fixed locked joints, torque control) and the Rust plant agree."""
-    for name in ("wang-liu-circle", "leite-translation"):
-        sc = uvs.scenarios.load(name)
-        run = LabRun(sc, duration=1.5, vision="ideal")
-        try:
-            m = run.run(progress=False)
-        finally:
-            run.close()
-        logs, mr = uvs.run_rust(sc, duration=1.5)
-        n = len(run.logs["t"])
-        assert n == len(logs["t"]) == 150
-        np.testing.assert_allclose(run.logs["t"], logs["t"], atol=1e-12)
-        # the transient is several pixels: agreement to 1e-3 px is not a coincidence
-        assert run.logs["error_px"].max() > 3.0
-        np.testing.assert_allclose(run.logs["error_px"], logs["error_px"], atol=1e-3)
-        np.testing.assert_allclose(run.logs["q"], logs["q"], atol=1e-5)
-        np.testing.assert_allclose(run.logs["tau"], logs["tau"], atol=1e-2)
-        assert m["frames"] == mr["frames"] and m["frames_lost"] == 0
+    arm (URDF inertias, locked joints fixed, torque control) and the Rust plant agree over 3 s,
+    for every built-in scenario (every arm: the reduced and the full Gen3, the iiwa, the 3-DoF
+    arm): the tracking metric to 1e-4 px, every logged error sample to 5e-4 px (the largest
+    sample differences measured are 2.6e-4 px, arm3 behind its 1806-px lens, and 1.6e-4 px, the
+    7-DoF Gen3's light wrist; the two engines integrate differently)."""
+    sc = uvs.scenarios.load(name)
+    run = LabRun(sc, duration=3.0, vision="ideal")
+    try:
+        m = run.run(progress=False)
+    finally:
+        run.close()
+    logs, mr = uvs.run_rust(sc, duration=3.0)
+    n = len(run.logs["t"])
+    assert n == len(logs["t"]) == int(round(3.0 / sc["dt"])) // sc["log_every"]
+    np.testing.assert_allclose(run.logs["t"], logs["t"], atol=1e-12)
+    # the arm moves (the error varies by a fraction of a pixel or more): agreement to 1e-4 px
+    # is not a coincidence
+    assert np.ptp(run.logs["error_px"]) > 0.3
+    np.testing.assert_allclose(run.logs["error_px"], logs["error_px"], atol=5e-4)
+    np.testing.assert_allclose(run.logs["q"], logs["q"], atol=1e-5)
+    np.testing.assert_allclose(run.logs["tau"], logs["tau"], atol=1e-2)
+    assert abs(m["rms_px_last"] - mr["rms_px_last"]) < 1e-4
+    assert m["frames"] == mr["frames"] and m["frames_lost"] == 0
 
 
 def test_detections_are_converted_to_the_scenario_image_frame():

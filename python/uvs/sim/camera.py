@@ -82,6 +82,12 @@ class CameraSpec:
     noise_px: float = 0.0
     near: float = 0.05
     far: float = 10.0
+    #: Explicit intrinsics (px): when given they take precedence over ``fov_deg`` (non-square
+    #: pixels, any principal point), as in the Rust scenario schema.
+    fx: float | None = None
+    fy: float | None = None
+    cx: float | None = None
+    cy: float | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "position", _vec3(self.position, "position"))
@@ -102,6 +108,17 @@ class CameraSpec:
             if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
                 raise ValueError(f"camera.{name} must be a finite number, got {v!r}")
             object.__setattr__(self, name, float(v))
+        for name in ("fx", "fy", "cx", "cy"):
+            v = getattr(self, name)
+            if v is None:
+                continue
+            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+                raise ValueError(f"camera.{name} must be a finite number, got {v!r}")
+            object.__setattr__(self, name, float(v))
+        if (self.fx is None) != (self.fy is None):
+            raise ValueError("camera: give both fx and fy (or neither)")
+        if self.fx is not None and not (self.fx > 0 and self.fy > 0):
+            raise ValueError("camera.fx and camera.fy must be positive (px)")
         if not 1.0 < self.fov_deg < 179.0:
             raise ValueError(f"camera.fov_deg must be in (1, 179), got {self.fov_deg}")
         if not 0.0 < self.rate_hz <= 1000.0:
@@ -132,6 +149,9 @@ class CameraSpec:
         d = asdict(self)
         for k in ("position", "look_at", "up"):
             d[k] = list(d[k])
+        for k in ("fx", "fy", "cx", "cy"):
+            if d[k] is None:
+                del d[k]
         for k in ("near", "far"):
             if d[k] == _DEFAULT_CLIP[k]:
                 del d[k]
@@ -184,11 +204,14 @@ class PinholeCamera:
         self.renderer = renderer
         self.width, self.height = spec.width, spec.height
         self.view_matrix = list(p.computeViewMatrix(spec.position, spec.look_at, spec.up))
-        self.projection_matrix = list(
-            p.computeProjectionMatrixFOV(
-                spec.fov_deg, spec.width / spec.height, spec.near, spec.far
+        if spec.fx is not None or spec.cx is not None or spec.cy is not None:
+            self.projection_matrix = self.projection_from_intrinsics(spec, PIXEL_OFFSET[renderer])
+        else:
+            self.projection_matrix = list(
+                p.computeProjectionMatrixFOV(
+                    spec.fov_deg, spec.width / spec.height, spec.near, spec.far
+                )
             )
-        )
         # PyBullet returns column-major 4x4 matrices.
         V = np.array(self.view_matrix, dtype=np.float64).reshape(4, 4).T
         P = np.array(self.projection_matrix, dtype=np.float64).reshape(4, 4).T
@@ -198,11 +221,35 @@ class PinholeCamera:
         )
         self.fx, self.fy = float(self.K[0, 0]), float(self.K[1, 1])
         self.cx, self.cy = float(self.K[0, 2]), float(self.K[1, 2])
+
         self.M = self.K @ np.hstack([self.R_cw, self.t_cw[:, None]])
         self.light_direction = (np.subtract(spec.position, spec.look_at)).tolist()
         #: camera orientation and optical centre in the world frame (X_w = R_wc X_c + position)
         self.R_wc = self.R_cw.T
         self.position = -self.R_cw.T @ self.t_cw
+
+    @staticmethod
+    def projection_from_intrinsics(spec: CameraSpec, offset: tuple[float, float]) -> list[float]:
+        """The OpenGL projection matrix (PyBullet's flat column-major list) whose rendered image
+        has exactly the intrinsics ``fx, fy, cx, cy`` of ``spec`` (the inverse of the model in the
+        module documentation, with the renderer's pixel-centre ``offset``); missing entries fall
+        back to the ``fov_deg`` camera's."""
+        w, h = spec.width, spec.height
+        f_fov = 0.5 * h / math.tan(math.radians(spec.fov_deg) / 2.0)
+        fx = spec.fx if spec.fx is not None else f_fov
+        fy = spec.fy if spec.fy is not None else f_fov
+        cx = spec.cx if spec.cx is not None else w / 2.0 + offset[0]
+        cy = spec.cy if spec.cy is not None else h / 2.0 + offset[1]
+        n, f = spec.near, spec.far
+        P = np.zeros((4, 4))
+        P[0, 0] = 2.0 * fx / w
+        P[1, 1] = 2.0 * fy / h
+        P[0, 2] = 1.0 - 2.0 * (cx - offset[0]) / w
+        P[1, 2] = 2.0 * (cy - offset[1]) / h - 1.0
+        P[2, 2] = -(f + n) / (f - n)
+        P[2, 3] = -2.0 * f * n / (f - n)
+        P[3, 2] = -1.0
+        return [float(v) for v in P.T.reshape(-1)]
 
     @staticmethod
     def intrinsics_extrinsics(

@@ -239,6 +239,13 @@ impl Scenario {
         s.normalized(&Registry::builtin())
     }
 
+    /// [`Scenario::from_toml`] against the laws of `registry` (e.g. the built-ins plus one's own).
+    pub fn from_toml_with(text: &str, registry: &Registry) -> Result<Scenario> {
+        let s: Scenario =
+            toml::from_str(text).map_err(|e| UvsError::Model(format!("scenario: {e}")))?;
+        s.normalized(registry)
+    }
+
     /// Parses a JSON document (the form the Python layer sends), normalised and validated.
     pub fn from_json(text: &str) -> Result<Scenario> {
         let s: Scenario =
