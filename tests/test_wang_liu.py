@@ -289,7 +289,7 @@ def test_controller_class_matches_the_kernels():
     y_d = ys + rng.uniform(-20, 20, (k, 2))
     yd_dot = rng.uniform(-10, 10, (k, 2))
     p0 = abs(wl.singularity_measure(theta_hat))
-    ctl = wl.WangLiuController(
+    ctl = wl.WangLiuKinematics(
         k,
         n,
         m34,
@@ -329,7 +329,7 @@ def test_controller_class_matches_the_kernels():
     with pytest.raises(ValueError, match="^qdot:"):
         ctl.step(xs, jacs, ys, ydot, qdot[:2], y_d, yd_dot, 1e-3)
     with pytest.raises(ValueError, match="^law:"):
-        wl.WangLiuController(
+        wl.WangLiuKinematics(
             k, n, m34, theta_hat, 1.5, 3.0, 0.0, 0.7, 1e3, 1e-3, 0.0, 1.0, 1.0, 2.0, 1.0, law="x"
         )
 

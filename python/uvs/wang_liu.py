@@ -20,7 +20,7 @@ import numpy as np
 from uvs import _core
 
 __all__ = [
-    "WangLiuController",
+    "WangLiuKinematics",
     "ImageVelocityEstimator",
     "theta_from_m",
     "m_from_theta",
@@ -43,10 +43,11 @@ __all__ = [
     "gamma_from_regressor_scale",
 ]
 
-WangLiuController = _core.WangLiuController
-"""The full kinematic/vision controller (Rust ``WangLiu``).
+WangLiuKinematics = _core.WangLiuKinematics
+"""The kinematic/vision part of Wang & Liu (Rust ``uvs_core::wang_liu::WangLiu``), without the
+robot dynamics; ``uvs.WangLiuController`` is the whole law (eqs. (32)–(34)) built from a scenario.
 
-``WangLiuController(k, n, m34, theta0, lambda_, k1, k2, k3, gamma, b1, b2, eta, gamma_u,
+``WangLiuKinematics(k, n, m34, theta0, lambda_, k1, k2, k3, gamma, b1, b2, eta, gamma_u,
 epsilon, phi, qddot_r_tau=0.005, law="implementable", damping_band=1e-3, singular_tol=1e-7)``:
 ``k1`` scalar or (n,), ``gamma``/``b2`` scalar or (11,) diagonals, ``b1`` scalar or (2,) (B1 is
 2x2), ``k3`` the scalar alpha of K3 = alpha I, ``eta, gamma_u, epsilon, phi`` the potential

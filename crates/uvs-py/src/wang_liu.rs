@@ -7,9 +7,7 @@ use numpy::{IntoPyArray, PyArray1, PyArray2};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
-use uvs_core::wang_liu::{
-    self as wl, Dims, ImageVector, JointVector, PointJacobian, QMatrix, Theta,
-};
+use uvs_core::wang_liu::{self as wl, Dims, JointVector, PointJacobian, QMatrix, Theta};
 
 use crate::convert::{
     core_err, dvector, f64_array, matrix, scalar, to_py_dmatrix, to_py_matrix, to_py_vector, vector,
@@ -295,37 +293,33 @@ fn wl_nominal_references<'py>(
     let qd = joint_vec("qdot", qdot, n)?;
     let lam = scalar("lambda_", lambda_)?;
     let dims = Dims::new(k, n).map_err(core_err)?;
-    let mut dy = vec![];
-    let mut yr = vec![];
-    let mut sy = vec![];
-    let mut dz = vec![];
-    let mut zr = ImageVector::zeros();
-    let mut hh = ImageVector::zeros();
-    for i in 0..k {
-        let cz = wl::depth(&th, m34, &xs[i]);
-        if cz.is_nan() || cz <= 0.0 {
-            return Err(PyValueError::new_err(
-                "x: feature point behind the estimated camera (estimated depth <= 0)",
-            ));
-        }
-        let d = wl::image_error(&ys[i], &yd[i]);
-        let r = wl::reference_image_velocity(&ydv[i], &d, lam);
-        let s = wl::image_sliding(&yv[i], &r);
-        let h = wl::depth_weighted_sliding(cz, &s);
-        zr[2 * i] = cz * r[0];
-        zr[2 * i + 1] = cz * r[1];
-        hh[2 * i] = h[0];
-        hh[2 * i + 1] = h[1];
-        dy.extend_from_slice(d.as_slice());
-        yr.extend_from_slice(r.as_slice());
-        sy.extend_from_slice(s.as_slice());
-        dz.push(cz);
-    }
-    let mut q = QMatrix::zeros();
-    wl::combined_matrix_q(&th, m34, &ys, &js, dims, &mut q).map_err(core_err)?;
-    let p = pinv_of(&q, dims)?;
-    let qr = p.solve(&q, &zr);
-    let sq = wl::joint_sliding(&qd, &qr);
+    // The composition WangLiu::step itself uses (uvs_core::wang_liu::nominal_references).
+    let inp = wl::StepInput {
+        x: &xs,
+        jacobians: &js,
+        y: &ys,
+        y_dot: &yv,
+        qdot: &qd.as_slice()[..n],
+        y_d: &yd,
+        yd_dot: &ydv,
+        qdot_null: None,
+    };
+    let mut r = wl::NominalReferences::new();
+    wl::nominal_references(
+        &th,
+        m34,
+        lam,
+        &inp,
+        dims,
+        &wl::PinvConfig::default(),
+        &mut r,
+    )
+    .map_err(core_err)?;
+    let flat =
+        |v: &[Vector2<f64>]| -> Vec<f64> { v[..k].iter().flat_map(|p| [p.x, p.y]).collect() };
+    let (dy, yr, sy) = (flat(&r.dy), flat(&r.ydot_r), flat(&r.s_y));
+    let dz = r.depth_hat[..k].to_vec();
+    let (hh, qr, sq) = (r.h_hat, r.qdot_r, r.s_q);
     let out = PyDict::new(py);
     out.set_item("dy", to_py_dmatrix(py, k, 2, &dy))?;
     out.set_item("ydot_r", to_py_dmatrix(py, k, 2, &yr))?;
@@ -598,7 +592,7 @@ fn py_points<'py>(py: Python<'py>, v: &[Vector2<f64>]) -> Bound<'py, PyArray2<f6
 
 /// The Wang & Liu kinematic/vision controller (`uvs_core::wang_liu::WangLiu`): one `step` per
 /// control period, then `torque(F φ̂)` gives eq. (34).
-#[pyclass(name = "WangLiuController", module = "uvs._core")]
+#[pyclass(name = "WangLiuKinematics", module = "uvs._core")]
 pub struct PyWangLiu {
     inner: wl::WangLiu,
     k: usize,

@@ -171,22 +171,110 @@ pub struct StepInput<'a> {
     pub qdot_null: Option<&'a [f64]>,
 }
 
+/// The nominal references of eqs. (11)–(17) (one period's values; first k / 2k / n entries).
+#[derive(Debug, Clone)]
+pub struct NominalReferences {
+    /// Eq. (6): Q̂ and its factored pseudo-inverse (eqs. (15)–(16)).
+    pub q_hat: QMatrix,
+    pub pinv: Pinv,
+    /// Estimated depths ĉz_i (eq. (3) with θ̂).
+    pub depth_hat: [f64; K_MAX],
+    /// Eq. (12): Δy_i; eq. (11): ẏ_ir; eq. (13): s_iy.
+    pub dy: [Vector2<f64>; K_MAX],
+    pub ydot_r: [Vector2<f64>; K_MAX],
+    pub s_y: [Vector2<f64>; K_MAX],
+    /// `ĉz_i ẏ_ir` stacked (the right-hand side of eq. (15)) and eq. (14) ĥ.
+    pub z_r: ImageVector,
+    pub h_hat: ImageVector,
+    /// q̇, eq. (15) q̇_r (with the optional null-space term) and eq. (17) s_q.
+    pub qdot: JointVector,
+    pub qdot_r: JointVector,
+    pub s_q: JointVector,
+}
+
+impl NominalReferences {
+    /// Zeroed storage.
+    pub fn new() -> Self {
+        Self {
+            q_hat: QMatrix::zeros(),
+            pinv: Pinv::new(),
+            depth_hat: [0.0; K_MAX],
+            dy: [Vector2::zeros(); K_MAX],
+            ydot_r: [Vector2::zeros(); K_MAX],
+            s_y: [Vector2::zeros(); K_MAX],
+            z_r: ImageVector::zeros(),
+            h_hat: ImageVector::zeros(),
+            qdot: JointVector::zeros(),
+            qdot_r: JointVector::zeros(),
+            s_q: JointVector::zeros(),
+        }
+    }
+}
+
+impl Default for NominalReferences {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+/// Wang & Liu eqs. (11)–(17), the composition [`WangLiu::step`] uses: for each point the
+/// estimated depth, Δy_i (12), ẏ_ir (11), s_iy (13) and ĥ_i (14); then Q̂ (6), its
+/// pseudo-inverse (15)–(16), `q̇_r = Q̂⁺ (ĉz ẏ_r)` plus the optional null-space term, and
+/// `s_q = q̇ − q̇_r` (17). Errors on a point with `ĉz ≤ 0` or a singular `Q̂`. Lengths are
+/// checked by the caller (`WangLiu::step`).
+pub fn nominal_references(
+    th: &Theta,
+    m34: f64,
+    lambda: f64,
+    inp: &StepInput<'_>,
+    dims: Dims,
+    pinv_cfg: &PinvConfig,
+    d: &mut NominalReferences,
+) -> Result<()> {
+    let (k, n) = (dims.k(), dims.n());
+    d.qdot.fill(0.0);
+    d.qdot.as_mut_slice()[..n].copy_from_slice(&inp.qdot[..n]);
+    d.z_r.fill(0.0);
+    d.h_hat.fill(0.0);
+    for i in 0..k {
+        let cz = depth(th, m34, &inp.x[i]);
+        if cz.is_nan() || cz <= 0.0 {
+            return Err(UvsError::Domain {
+                arg: "x",
+                reason: "feature point behind the estimated camera (estimated depth <= 0)",
+            });
+        }
+        d.depth_hat[i] = cz;
+        d.dy[i] = image_error(&inp.y[i], &inp.y_d[i]);
+        d.ydot_r[i] = reference_image_velocity(&inp.yd_dot[i], &d.dy[i], lambda);
+        d.s_y[i] = image_sliding(&inp.y_dot[i], &d.ydot_r[i]);
+        let hi = depth_weighted_sliding(cz, &d.s_y[i]);
+        let zi = d.ydot_r[i] * cz;
+        d.h_hat[2 * i] = hi[0];
+        d.h_hat[2 * i + 1] = hi[1];
+        d.z_r[2 * i] = zi[0];
+        d.z_r[2 * i + 1] = zi[1];
+    }
+    combined_matrix_q(th, m34, inp.y, inp.jacobians, dims, &mut d.q_hat)?;
+    d.pinv.factor(&d.q_hat, dims, pinv_cfg)?;
+    d.qdot_r = d.pinv.solve(&d.q_hat, &d.z_r);
+    if let Some(z0) = inp.qdot_null {
+        check_len("qdot_null", n, z0.len())?;
+        check_finite("qdot_null", z0)?;
+        let mut z = JointVector::zeros();
+        z.as_mut_slice()[..n].copy_from_slice(z0);
+        d.qdot_r += null_space_projection(&d.pinv, &d.q_hat, dims, &z);
+    }
+    d.s_q = d.qdot - d.qdot_r;
+    Ok(())
+}
+
 /// Preallocated workspace and last outputs.
 #[derive(Debug, Clone)]
 pub struct WangLiuData {
-    q_hat: QMatrix,
-    pinv: Pinv,
-    depth_hat: [f64; K_MAX],
-    dy: [Vector2<f64>; K_MAX],
-    ydot_r: [Vector2<f64>; K_MAX],
-    s_y: [Vector2<f64>; K_MAX],
+    r: NominalReferences,
     e: [Vector2<f64>; K_MAX],
-    z_r: ImageVector,
-    h_hat: ImageVector,
-    qdot: JointVector,
-    qdot_r: JointVector,
     qddot_r: JointVector,
-    s_q: JointVector,
     tau_img: JointVector,
     grad_u: Theta,
     grad_u_norm: f64,
@@ -199,19 +287,9 @@ pub struct WangLiuData {
 impl WangLiuData {
     fn new() -> Self {
         Self {
-            q_hat: QMatrix::zeros(),
-            pinv: Pinv::new(),
-            depth_hat: [0.0; K_MAX],
-            dy: [Vector2::zeros(); K_MAX],
-            ydot_r: [Vector2::zeros(); K_MAX],
-            s_y: [Vector2::zeros(); K_MAX],
+            r: NominalReferences::new(),
             e: [Vector2::zeros(); K_MAX],
-            z_r: ImageVector::zeros(),
-            h_hat: ImageVector::zeros(),
-            qdot: JointVector::zeros(),
-            qdot_r: JointVector::zeros(),
             qddot_r: JointVector::zeros(),
-            s_q: JointVector::zeros(),
             tau_img: JointVector::zeros(),
             grad_u: Theta::zeros(),
             grad_u_norm: 0.0,
@@ -300,48 +378,17 @@ impl WangLiu {
 
         let th = self.theta_hat;
         let d = &mut self.data;
-        d.qdot.fill(0.0);
-        d.qdot.as_mut_slice()[..n].copy_from_slice(inp.qdot);
-        d.z_r.fill(0.0);
-        d.h_hat.fill(0.0);
+        nominal_references(&th, m34, g.lambda, inp, dims, &self.model.pinv, &mut d.r)?;
         for i in 0..k {
-            let cz = depth(&th, m34, &inp.x[i]);
-            if cz.is_nan() || cz <= 0.0 {
-                return Err(UvsError::Domain {
-                    arg: "x",
-                    reason: "feature point behind the estimated camera (estimated depth <= 0)",
-                });
-            }
-            d.depth_hat[i] = cz;
-            d.dy[i] = image_error(&inp.y[i], &inp.y_d[i]);
-            d.ydot_r[i] = reference_image_velocity(&inp.yd_dot[i], &d.dy[i], g.lambda);
-            d.s_y[i] = image_sliding(&inp.y_dot[i], &d.ydot_r[i]);
-            let hi = depth_weighted_sliding(cz, &d.s_y[i]);
-            let zi = d.ydot_r[i] * cz;
-            d.h_hat[2 * i] = hi[0];
-            d.h_hat[2 * i + 1] = hi[1];
-            d.z_r[2 * i] = zi[0];
-            d.z_r[2 * i + 1] = zi[1];
             d.e[i] = projection_error(&th, m34, &inp.x[i], &inp.y[i]);
         }
-        combined_matrix_q(&th, m34, inp.y, inp.jacobians, dims, &mut d.q_hat)?;
-        d.pinv.factor(&d.q_hat, dims, &self.model.pinv)?;
-        d.qdot_r = d.pinv.solve(&d.q_hat, &d.z_r);
-        if let Some(z0) = inp.qdot_null {
-            check_len("qdot_null", n, z0.len())?;
-            check_finite("qdot_null", z0)?;
-            let mut z = JointVector::zeros();
-            z.as_mut_slice()[..n].copy_from_slice(z0);
-            d.qdot_r += null_space_projection(&d.pinv, &d.q_hat, dims, &z);
-        }
-        d.s_q = d.qdot - d.qdot_r;
 
         // q̈_r: dirty derivative of q̇_r (backward Euler of s/(τ s + 1)).
         let mut qddot_r = JointVector::zeros();
         if d.has_prev {
             let tau = self.model.qddot_r_tau;
             for j in 0..n {
-                qddot_r[j] = (tau * d.qddot_r[j] + (d.qdot_r[j] - d.prev_qdot_r[j])) / (tau + dt);
+                qddot_r[j] = (tau * d.qddot_r[j] + (d.r.qdot_r[j] - d.prev_qdot_r[j])) / (tau + dt);
             }
         }
 
@@ -352,9 +399,9 @@ impl WangLiu {
 
         // Eq. (34), image part.
         d.tau_img = image_feedback_torque(
-            &d.q_hat,
-            &d.h_hat,
-            &d.s_q,
+            &d.r.q_hat,
+            &d.r.h_hat,
+            &d.r.s_q,
             &g.k1,
             g.k2,
             g.k3,
@@ -363,15 +410,15 @@ impl WangLiu {
         );
 
         // Eq. (32).
-        let w = d.pinv.apply_projector(&d.q_hat, &(d.h_hat * g.k3));
+        let w = d.r.pinv.apply_projector(&d.r.q_hat, &(d.r.h_hat * g.k3));
         let mut y_h = Theta::zeros();
         let mut l_t_sq = Theta::zeros();
         let mut w_b1_e = Theta::zeros();
         for i in 0..k {
-            let xdot = inp.jacobians[i] * d.qdot;
+            let xdot = inp.jacobians[i] * d.r.qdot;
             let vel = match self.model.law {
                 AdaptiveLaw::Implementable => inp.y_dot[i],
-                AdaptiveLaw::Printed => d.ydot_r[i],
+                AdaptiveLaw::Printed => d.r.ydot_r[i],
             };
             let gi = bracket_regressor(&xdot, &inp.x[i], &inp.y[i], &vel);
             let wi = Vector2::new(w[2 * i], w[2 * i + 1]);
@@ -379,24 +426,24 @@ impl WangLiu {
             if self.model.law == AdaptiveLaw::Printed {
                 let mut qs = Vector2::zeros();
                 for j in 0..n {
-                    qs[0] += d.q_hat[(2 * i, j)] * d.s_q[j];
-                    qs[1] += d.q_hat[(2 * i + 1, j)] * d.s_q[j];
+                    qs[0] += d.r.q_hat[(2 * i, j)] * d.r.s_q[j];
+                    qs[1] += d.r.q_hat[(2 * i + 1, j)] * d.r.s_q[j];
                 }
-                let sdot = d.s_y[i].dot(&qs);
+                let sdot = d.r.s_y[i].dot(&qs);
                 for c in 0..3 {
                     l_t_sq[8 + c] -= g.k3 * sdot * inp.x[i][c];
                 }
             }
             w_b1_e += projection_error_term(&inp.x[i], &inp.y[i], &d.e[i], &g.b1);
         }
-        let sq2 = d.s_q.norm_squared();
+        let sq2 = d.r.s_q.norm_squared();
         d.theta_rate = adaptive_rate(&g.gamma, &g.b2, &y_h, &l_t_sq, &w_b1_e, sq2, &d.grad_u);
         let next = th + d.theta_rate * dt;
         if next.iter().any(|v| !v.is_finite()) || qddot_r.iter().any(|v| !v.is_finite()) {
             return Err(UvsError::NonFinite { arg: "theta_hat" });
         }
         d.qddot_r = qddot_r;
-        d.prev_qdot_r = d.qdot_r;
+        d.prev_qdot_r = d.r.qdot_r;
         d.has_prev = true;
         self.theta_hat = next;
         Ok(())
@@ -428,7 +475,7 @@ impl WangLiu {
     }
     /// Eq. (15): q̇_r of the last step (length n).
     pub fn qdot_r(&self) -> &[f64] {
-        &self.data.qdot_r.as_slice()[..self.model.dims.n()]
+        &self.data.r.qdot_r.as_slice()[..self.model.dims.n()]
     }
     /// d/dt q̇_r (dirty derivative) of the last step (length n).
     pub fn qddot_r(&self) -> &[f64] {
@@ -436,7 +483,7 @@ impl WangLiu {
     }
     /// Eq. (17): s_q of the last step (length n).
     pub fn s_q(&self) -> &[f64] {
-        &self.data.s_q.as_slice()[..self.model.dims.n()]
+        &self.data.r.s_q.as_slice()[..self.model.dims.n()]
     }
     /// Image part of eq. (34): `−(K1 + K2‖∂U/∂θ̂‖) s_q − Q̂ᵀK3ĥ` (length n).
     pub fn image_torque(&self) -> &[f64] {
@@ -452,23 +499,23 @@ impl WangLiu {
     }
     /// Eq. (12): image errors Δy_i of the last step (length k).
     pub fn image_errors(&self) -> &[Vector2<f64>] {
-        &self.data.dy[..self.model.dims.k()]
+        &self.data.r.dy[..self.model.dims.k()]
     }
     /// Eq. (13): image sliding vectors s_iy (length k).
     pub fn image_sliding(&self) -> &[Vector2<f64>] {
-        &self.data.s_y[..self.model.dims.k()]
+        &self.data.r.s_y[..self.model.dims.k()]
     }
     /// Estimated depths ĉz_i (length k).
     pub fn depths(&self) -> &[f64] {
-        &self.data.depth_hat[..self.model.dims.k()]
+        &self.data.r.depth_hat[..self.model.dims.k()]
     }
     /// Eq. (14) with estimated depths: ĥ (length 2k).
     pub fn h_hat(&self) -> &[f64] {
-        &self.data.h_hat.as_slice()[..self.model.dims.rows()]
+        &self.data.r.h_hat.as_slice()[..self.model.dims.rows()]
     }
     /// Eq. (6): Q̂ of the last step (top-left 2k×n block used).
     pub fn q_hat(&self) -> &QMatrix {
-        &self.data.q_hat
+        &self.data.r.q_hat
     }
     /// `p(θ̂)` and `‖∂U/∂θ̂‖` of the last step.
     pub fn potential_state(&self) -> (f64, f64) {
@@ -476,6 +523,6 @@ impl WangLiu {
     }
     /// σ_min/σ_max of Q̂ and the damping μ² used by the pseudo-inverse.
     pub fn pinv_state(&self) -> (f64, f64) {
-        (self.data.pinv.sigma_ratio(), self.data.pinv.damping())
+        (self.data.r.pinv.sigma_ratio(), self.data.r.pinv.damping())
     }
 }

@@ -33,7 +33,8 @@ mod sim_tests;
 mod tests;
 
 pub use controller::{
-    null_space_projection, AdaptiveLaw, StepInput, WangLiu, WangLiuData, WangLiuGains, WangLiuModel,
+    nominal_references, null_space_projection, AdaptiveLaw, NominalReferences, StepInput, WangLiu,
+    WangLiuData, WangLiuGains, WangLiuModel,
 };
 pub use kernels::*;
 pub use pinv::{Pinv, PinvConfig};

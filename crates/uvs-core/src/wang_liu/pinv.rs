@@ -17,8 +17,9 @@
 //!
 //! Structural rank. Feature points fixed on one rigid link move with that link's 6-D twist, so
 //! `rank Q̂ ≤ min(2k, n, 6)`: a 7-joint arm tracking four points has an 8×7 `Q̂` of rank 6. The
-//! factorisation keeps the [`MAX_RANK`] largest eigenvalues of the Gram matrix and drops the rest
-//! (their directions are the null space the rigid-body structure imposes); the result is then
+//! factorisation drops the Gram eigen-directions beyond the [`MAX_RANK`] largest whose singular
+//! value is below the damping band (numerically null: the null space the rigid-body structure
+//! imposes; a genuinely full-rank `Q̂` keeps all its directions); the result is then
 //! the exact Moore–Penrose inverse of the rank-6 `Q̂`, `(Q̂ᵀQ̂)⁺Q̂ᵀ`, and `I − Q̂⁺Q̂` is the joint
 //! null space a redundant arm's secondary task uses. For `min(2k, n) ≤ 6` nothing is dropped.
 
@@ -158,6 +159,10 @@ impl Pinv {
             *u = w > 0.5;
         }
         let n_used = used.iter().filter(|u| **u).count();
+        let lmax_all = (0..N_MAX)
+            .filter(|j| used[*j])
+            .map(|j| eig.eigenvalues[j])
+            .fold(0.0f64, f64::max);
         for _ in MAX_RANK..n_used {
             let mut jmin = None;
             for j in 0..N_MAX {
@@ -168,8 +173,13 @@ impl Pinv {
                     jmin = Some(j);
                 }
             }
+            // Only a direction that is numerically null (below the damping band) is the
+            // structural one; a genuinely full-rank Q̂ keeps all its directions.
             if let Some(j) = jmin {
-                dropped[j] = true;
+                let ratio = (eig.eigenvalues[j].max(0.0) / lmax_all).sqrt();
+                if ratio < cfg.damping_band {
+                    dropped[j] = true;
+                }
             }
         }
         let mut lmin = f64::INFINITY;

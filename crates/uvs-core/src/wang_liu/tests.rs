@@ -265,6 +265,73 @@ fn eq8_property2_is_affine_not_linear() {
     }
 }
 
+/// Four points on one link of a 7-joint arm: `Q̂ = B C` with `B` 2k×6 (the points' image
+/// motion per link twist) and `C` 6×7 (the twist Jacobian) has rank 6. The factorisation drops
+/// the structurally null direction and gives the exact Moore–Penrose inverse (against nalgebra's
+/// SVD), and `I − Q̂⁺Q̂` is the one-dimensional joint null space: `Q̂ (I − Q̂⁺Q̂) z = 0`.
+#[test]
+fn pinv_of_a_rank_6_q_is_moore_penrose_and_spans_the_null_space() {
+    let mut rng = Rng(17);
+    let cfg = PinvConfig::default();
+    for _ in 0..20 {
+        let (k, n) = (4, 7);
+        let dims = Dims::new(k, n).unwrap();
+        let b = DMatrix::from_fn(2 * k, 6, |_, _| rng.uniform(-100.0, 100.0));
+        let c = DMatrix::from_fn(6, n, |_, _| rng.uniform(-1.0, 1.0));
+        let qd = &b * &c;
+        let q = QMatrix::from_fn(|r, col| {
+            if r < 2 * k && col < n {
+                qd[(r, col)]
+            } else {
+                0.0
+            }
+        });
+        let mut p = Pinv::new();
+        p.factor(&q, dims, &cfg).unwrap();
+        let qp = p.matrix(&q);
+        let reference = qd.clone().pseudo_inverse(1e-9 * qd.amax()).unwrap();
+        for r in 0..n {
+            for col in 0..2 * k {
+                assert!(
+                    (qp[(r, col)] - reference[(r, col)]).abs() < 1e-8 * (1.0 + reference.amax()),
+                    "({r}, {col}): {} vs {}",
+                    qp[(r, col)],
+                    reference[(r, col)]
+                );
+            }
+        }
+        let z = JointVector::from_fn(|i, _| if i < n { rng.uniform(-1.0, 1.0) } else { 0.0 });
+        let w = null_space_projection(&p, &q, dims, &z);
+        let qw = q * w;
+        assert!(
+            qw.amax() < 1e-9 * (1.0 + q.amax()),
+            "Q (I - Q+Q) z = {}",
+            qw.amax()
+        );
+        assert!(w.norm() > 1e-6, "the null space is not empty");
+        // A second projection changes nothing (a projector).
+        let w2 = null_space_projection(&p, &q, dims, &w);
+        assert!((w2 - w).amax() < 1e-9);
+    }
+    // A genuinely full-rank 8×7 matrix keeps all seven directions (no truncation).
+    let q = QMatrix::from_fn(|r, c| {
+        if r < 8 && c < 7 {
+            rng.uniform(-1.0, 1.0)
+        } else {
+            0.0
+        }
+    });
+    let mut p = Pinv::new();
+    p.factor(&q, Dims::new(4, 7).unwrap(), &cfg).unwrap();
+    let z = JointVector::from_fn(|i, _| if i < 7 { 1.0 } else { 0.0 });
+    let w = null_space_projection(&p, &q, Dims::new(4, 7).unwrap(), &z);
+    assert!(
+        w.amax() < 1e-9,
+        "full column rank: no null space, got {}",
+        w.amax()
+    );
+}
+
 #[test]
 fn pinv_is_moore_penrose_for_both_shapes() {
     let mut rng = Rng(5);
