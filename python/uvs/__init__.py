@@ -1,6 +1,6 @@
 """uvs: uncalibrated visual servoing of robot arms (Rust core, Python front)."""
 
-from uvs import gen3, leite, robots, scenarios, wang_liu
+from uvs import gen3, identification, leite, robots, scenarios, wang_liu
 from uvs._core import __version__
 from uvs.control import (
     IbvsController,
@@ -9,11 +9,14 @@ from uvs.control import (
     WangLiuController,
     run_rust,
 )
+from uvs.identification import identify
 from uvs.robot import Robot
 
 __all__ = [
     "__version__",
     "gen3",
+    "identification",
+    "identify",
     "leite",
     "robots",
     "scenarios",

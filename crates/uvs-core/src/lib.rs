@@ -8,6 +8,8 @@
 //! * [`leite`] — the parameterisations and regressors of Leite–Lizarralde §1.3–1.4 and Table 1.
 //! * [`dynamics`] — rigid-body dynamics of a URDF serial chain: RNEA, CRBA, Christoffel-consistent
 //!   Coriolis matrix, Slotine–Li torque and regressor, forward dynamics.
+//! * [`identify`] — offline identification of the dynamic parameters from logged trajectories
+//!   (base parameters, weighted least squares on faer, exciting trajectories).
 //! * [`wang_liu`] — the Wang & Liu kinematic/vision kernels and controller (eqs. (3)–(38)).
 //!
 //! Hot-path functions take fixed-size `nalgebra` types or slices, allocate nothing and return
@@ -20,6 +22,7 @@ pub mod dh;
 pub mod dynamics;
 pub mod error;
 pub mod gen3;
+pub mod identify;
 pub mod leite;
 pub mod sim;
 pub mod wang_liu;

@@ -20,6 +20,13 @@ fn model_err(e: uvs_core::UvsError) -> PyErr {
 }
 
 impl RobotModel {
+    /// The wrapped model (for the identification bindings).
+    pub(crate) fn model(&self) -> &Model {
+        &self.model
+    }
+}
+
+impl RobotModel {
     fn build(
         xml: &str,
         tip_link: &str,

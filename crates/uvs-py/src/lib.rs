@@ -8,6 +8,7 @@ use pyo3::prelude::*;
 mod convert;
 mod dynamics;
 mod gen3;
+mod identify;
 mod leite;
 mod sim;
 mod wang_liu;
@@ -17,6 +18,7 @@ mod wang_liu;
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     gen3::register(m)?;
+    identify::register(m)?;
     leite::register(m)?;
     sim::register(m)?;
     dynamics::register(m)?;

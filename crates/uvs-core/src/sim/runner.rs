@@ -632,6 +632,17 @@ impl ScenarioController {
         &self.tau
     }
 
+    /// The controller's current estimate of the dynamic parameters (10 per body, the URDF
+    /// model's order and joint convention): Leite's `â_d`, Wang–Liu's `φ̂`; empty for the IBVS
+    /// baseline, which adapts none. For comparisons with offline identification.
+    pub fn dynamics_estimate(&self) -> &[f64] {
+        match &self.ctl {
+            Ctl::Leite(c, _, _) => &c.state().a_d,
+            Ctl::WangLiu(c, _, _) => c.phi_hat(),
+            Ctl::Ibvs(_) => &[],
+        }
+    }
+
     /// Number of camera estimates [`ScenarioController::estimates`] writes.
     pub fn n_estimates(&self) -> usize {
         match self.kind {

@@ -1,0 +1,513 @@
+//! `uvs._core` bindings of `uvs_core::identify`: batch identification of the base parameters,
+//! exciting trajectories and their runs on the Rust plant. Conversion and validation only.
+
+use numpy::PyArray1;
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+use uvs_core::identify::{
+    self as id, BaseParameters, ExcitationBounds, ExcitationOptions, FourierTrajectory, Friction,
+    IdentifyOptions, JointLog, TrackingGains, Weighting,
+};
+use uvs_core::sim::scenario::Scenario;
+
+use crate::convert::{core_err, dvector, f64_array, to_py_dmatrix};
+use crate::dynamics::RobotModel;
+
+/// A (rows, n) float array as a row-major vector; `n` checked.
+fn table(name: &str, obj: &Bound<'_, PyAny>, n: usize) -> PyResult<(usize, Vec<f64>)> {
+    let arr = f64_array(name, obj)?;
+    let v = arr.as_array();
+    let shape = v.shape().to_vec();
+    let ok = match shape.len() {
+        2 => shape[1] == n,
+        1 => n == 1,
+        _ => false,
+    };
+    if !ok {
+        return Err(PyValueError::new_err(format!(
+            "{name}: expected shape (rows, {n}), got {shape:?}"
+        )));
+    }
+    let data: Vec<f64> = v.iter().copied().collect();
+    if data.iter().any(|x| !x.is_finite()) {
+        return Err(PyValueError::new_err(format!(
+            "{name}: contains a non-finite value"
+        )));
+    }
+    Ok((shape[0], data))
+}
+
+fn joint_log(
+    n: usize,
+    t: &Bound<'_, PyAny>,
+    q: &Bound<'_, PyAny>,
+    dq: &Bound<'_, PyAny>,
+    tau: &Bound<'_, PyAny>,
+) -> PyResult<JointLog> {
+    let t = dvector("t", t)?;
+    let (rq, q) = table("q", q, n)?;
+    let (rdq, dq) = table("dq", dq, n)?;
+    let (rt, tau) = table("tau", tau, n)?;
+    for (name, r) in [("q", rq), ("dq", rdq), ("tau", rt)] {
+        if r != t.len() {
+            return Err(PyValueError::new_err(format!(
+                "{name}: {r} rows, but t has {} samples",
+                t.len()
+            )));
+        }
+    }
+    Ok(JointLog {
+        dof: n,
+        t,
+        q,
+        dq,
+        tau,
+    })
+}
+
+fn friction(s: &str) -> PyResult<Friction> {
+    Friction::parse(s).map_err(core_err)
+}
+
+#[allow(clippy::too_many_arguments)]
+fn options(
+    friction_s: &str,
+    cutoff_hz: Option<f64>,
+    stride: usize,
+    holdout: f64,
+    weighting: &Bound<'_, PyAny>,
+    ridge: f64,
+    base_samples: usize,
+    seed: u64,
+) -> PyResult<IdentifyOptions> {
+    let weighting = if let Ok(s) = weighting.extract::<String>() {
+        match s.as_str() {
+            "per-joint" => Weighting::PerJoint,
+            "uniform" => Weighting::Uniform,
+            _ => {
+                return Err(PyValueError::new_err(
+                    "weighting: expected \"per-joint\", \"uniform\" or per-joint sigmas",
+                ))
+            }
+        }
+    } else {
+        Weighting::Sigma(dvector("weighting", weighting)?)
+    };
+    if let Some(c) = cutoff_hz {
+        if !(c.is_finite() && c > 0.0) {
+            return Err(PyValueError::new_err("cutoff_hz: must be positive"));
+        }
+    }
+    Ok(IdentifyOptions {
+        friction: friction(friction_s)?,
+        cutoff_hz,
+        stride,
+        holdout,
+        weighting,
+        ridge,
+        base_samples,
+        seed,
+    })
+}
+
+fn base_dict<'py>(py: Python<'py>, d: &Bound<'py, PyDict>, base: &BaseParameters) -> PyResult<()> {
+    let r = base.rank();
+    d.set_item("rank", r)?;
+    d.set_item("friction", base.friction.name())?;
+    d.set_item("names", base.names())?;
+    d.set_item(
+        "standard_names",
+        id::base::standard_names(base.dof, base.friction),
+    )?;
+    d.set_item("independent", base.independent.clone())?;
+    d.set_item("dependent", base.dependent.clone())?;
+    d.set_item(
+        "projection",
+        to_py_dmatrix(py, r, base.n_standard, &base.projection_matrix()),
+    )?;
+    Ok(())
+}
+
+/// Batch identification of the base parameters from a log (see `uvs.identify`). Returns a
+/// dict of the estimate and its diagnostics.
+#[pyfunction]
+#[pyo3(signature = (robot, t, q, dq, tau, friction="viscous", cutoff_hz=None, stride=1,
+    holdout=0.0, weighting=None, ridge=0.0, base_samples=400, seed=1))]
+#[allow(clippy::too_many_arguments)]
+fn identify_log<'py>(
+    py: Python<'py>,
+    robot: &RobotModel,
+    t: &Bound<'py, PyAny>,
+    q: &Bound<'py, PyAny>,
+    dq: &Bound<'py, PyAny>,
+    tau: &Bound<'py, PyAny>,
+    friction: &str,
+    cutoff_hz: Option<f64>,
+    stride: usize,
+    holdout: f64,
+    weighting: Option<&Bound<'py, PyAny>>,
+    ridge: f64,
+    base_samples: usize,
+    seed: u64,
+) -> PyResult<Bound<'py, PyDict>> {
+    let model = robot.model();
+    let log = joint_log(model.dof(), t, q, dq, tau)?;
+    let w = match weighting {
+        Some(w) => w.clone(),
+        None => "per-joint".into_pyobject(py)?.into_any(),
+    };
+    let opts = options(
+        friction,
+        cutoff_hz,
+        stride,
+        holdout,
+        &w,
+        ridge,
+        base_samples,
+        seed,
+    )?;
+    let res = py
+        .detach(|| id::identify(model, &log, &opts))
+        .map_err(core_err)?;
+    let d = PyDict::new(py);
+    base_dict(py, &d, &res.base)?;
+    let r = res.beta.len();
+    d.set_item("beta", PyArray1::from_slice(py, &res.beta))?;
+    d.set_item("std_err", PyArray1::from_slice(py, &res.std_err))?;
+    d.set_item("covariance", to_py_dmatrix(py, r, r, &res.covariance))?;
+    d.set_item("beta_nominal", PyArray1::from_slice(py, &res.beta_nominal))?;
+    d.set_item("cond", res.cond)?;
+    d.set_item("cond_scaled", res.cond_scaled)?;
+    d.set_item("sigma", PyArray1::from_slice(py, &res.sigma))?;
+    d.set_item("n_train", res.n_train)?;
+    d.set_item("n_holdout", res.n_holdout)?;
+    d.set_item("train_error", PyArray1::from_slice(py, &res.train_error))?;
+    d.set_item("train_error_total", res.train_error_total)?;
+    d.set_item(
+        "holdout_error",
+        PyArray1::from_slice(py, &res.holdout_error),
+    )?;
+    d.set_item("holdout_error_total", res.holdout_error_total)?;
+    d.set_item("standard", PyArray1::from_slice(py, &res.standard))?;
+    d.set_item("physically_consistent", res.physically_consistent.clone())?;
+    Ok(d)
+}
+
+/// Torques predicted by standard parameters `params` on the held-out part of a log (the whole
+/// log for `holdout=0`): (predicted (rows, n), measured (rows, n), per-joint relative error,
+/// total relative error).
+#[pyfunction]
+#[pyo3(signature = (robot, t, q, dq, tau, params, friction="viscous", cutoff_hz=None, stride=1,
+    holdout=0.0, base_samples=400, seed=1))]
+#[allow(clippy::too_many_arguments)]
+fn identify_predict<'py>(
+    py: Python<'py>,
+    robot: &RobotModel,
+    t: &Bound<'py, PyAny>,
+    q: &Bound<'py, PyAny>,
+    dq: &Bound<'py, PyAny>,
+    tau: &Bound<'py, PyAny>,
+    params: &Bound<'py, PyAny>,
+    friction: &str,
+    cutoff_hz: Option<f64>,
+    stride: usize,
+    holdout: f64,
+    base_samples: usize,
+    seed: u64,
+) -> PyResult<Bound<'py, pyo3::types::PyTuple>> {
+    let model = robot.model();
+    let n = model.dof();
+    let log = joint_log(n, t, q, dq, tau)?;
+    let pi = dvector("params", params)?;
+    let w = "per-joint".into_pyobject(py)?.into_any();
+    let opts = options(
+        friction,
+        cutoff_hz,
+        stride,
+        holdout,
+        &w,
+        0.0,
+        base_samples,
+        seed,
+    )?;
+    let base = id::base_parameters(model, opts.friction, opts.base_samples, opts.seed)
+        .map_err(core_err)?;
+    if pi.len() != base.n_standard {
+        return Err(PyValueError::new_err(format!(
+            "params: expected length {} (10 per body then friction), got {}",
+            base.n_standard,
+            pi.len()
+        )));
+    }
+    let (pred, meas, per, total) = py
+        .detach(|| id::predict_standard(model, &base, &log, &opts, &pi))
+        .map_err(core_err)?;
+    let rows = pred.len() / n;
+    pyo3::types::PyTuple::new(
+        py,
+        [
+            to_py_dmatrix(py, rows, n, &pred).into_any(),
+            to_py_dmatrix(py, rows, n, &meas).into_any(),
+            PyArray1::from_slice(py, &per).into_any(),
+            total.into_pyobject(py)?.into_any(),
+        ],
+    )
+}
+
+/// The base parameters of a model: dict with rank, names, independent, dependent and the
+/// projection matrix K (β = K π).
+#[pyfunction]
+#[pyo3(signature = (robot, friction="viscous", samples=400, seed=1))]
+fn identify_base_parameters<'py>(
+    py: Python<'py>,
+    robot: &RobotModel,
+    friction: &str,
+    samples: usize,
+    seed: u64,
+) -> PyResult<Bound<'py, PyDict>> {
+    let f = self::friction(friction)?;
+    let base = id::base_parameters(robot.model(), f, samples, seed).map_err(core_err)?;
+    let d = PyDict::new(py);
+    base_dict(py, &d, &base)?;
+    Ok(d)
+}
+
+fn trajectory_dict<'py>(py: Python<'py>, tr: &FourierTrajectory) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    let (n, l) = (tr.dof(), tr.harmonics);
+    d.set_item("period_s", tr.period_s)?;
+    d.set_item("harmonics", l)?;
+    d.set_item("q0", PyArray1::from_slice(py, &tr.q0))?;
+    d.set_item("a", to_py_dmatrix(py, n, l, &tr.a))?;
+    d.set_item("b", to_py_dmatrix(py, n, l, &tr.b))?;
+    Ok(d)
+}
+
+fn trajectory_arg(
+    period_s: f64,
+    q0: &Bound<'_, PyAny>,
+    a: &Bound<'_, PyAny>,
+    b: &Bound<'_, PyAny>,
+) -> PyResult<FourierTrajectory> {
+    let q0 = dvector("q0", q0)?;
+    let n = q0.len();
+    let aa = f64_array("a", a)?;
+    let shape = aa.as_array().shape().to_vec();
+    if shape.len() != 2 || shape[0] != n || shape[1] == 0 {
+        return Err(PyValueError::new_err(format!(
+            "a: expected shape ({n}, harmonics), got {shape:?}"
+        )));
+    }
+    let l = shape[1];
+    let (_, av) = table("a", a, l)?;
+    let (rb, bv) = table("b", b, l)?;
+    if rb != n {
+        return Err(PyValueError::new_err(format!(
+            "b: expected shape ({n}, {l}), got ({rb}, {l})"
+        )));
+    }
+    FourierTrajectory::new(period_s, l, &q0, &av, &bv).map_err(core_err)
+}
+
+/// Designs an exciting Fourier trajectory for `robot` starting at rest at `q0`: dict with the
+/// trajectory (period_s, harmonics, q0, a, b) and cond, cond_initial, torque_ratio.
+#[pyfunction]
+#[pyo3(signature = (robot, q0, period_s=10.0, harmonics=5, samples=100, iterations=300, seed=7,
+    friction="viscous", margin=0.1, velocity_fraction=0.5, acceleration=3.0,
+    torque_fraction=0.8))]
+#[allow(clippy::too_many_arguments)]
+fn identify_design_excitation<'py>(
+    py: Python<'py>,
+    robot: &RobotModel,
+    q0: &Bound<'py, PyAny>,
+    period_s: f64,
+    harmonics: usize,
+    samples: usize,
+    iterations: usize,
+    seed: u64,
+    friction: &str,
+    margin: f64,
+    velocity_fraction: f64,
+    acceleration: f64,
+    torque_fraction: f64,
+) -> PyResult<Bound<'py, PyDict>> {
+    let model = robot.model();
+    let q0 = dvector("q0", q0)?;
+    if q0.len() != model.dof() {
+        return Err(PyValueError::new_err(format!(
+            "q0: expected length {}, got {}",
+            model.dof(),
+            q0.len()
+        )));
+    }
+    let f = self::friction(friction)?;
+    for (name, v) in [
+        ("period_s", period_s),
+        ("velocity_fraction", velocity_fraction),
+        ("acceleration", acceleration),
+        ("torque_fraction", torque_fraction),
+    ] {
+        if !(v.is_finite() && v > 0.0) {
+            return Err(PyValueError::new_err(format!("{name}: must be positive")));
+        }
+    }
+    if harmonics == 0 {
+        return Err(PyValueError::new_err("harmonics: must be at least 1"));
+    }
+    let opts = ExcitationOptions {
+        period_s,
+        harmonics,
+        samples,
+        iterations,
+        seed,
+        friction: f,
+    };
+    let ex = py
+        .detach(|| {
+            let base = id::base_parameters(model, f, 400, seed)?;
+            let bounds = ExcitationBounds::from_model(
+                model,
+                &q0,
+                margin,
+                velocity_fraction,
+                acceleration,
+                torque_fraction,
+            )?;
+            id::design_excitation(model, &base, &q0, &bounds, &opts)
+        })
+        .map_err(core_err)?;
+    let d = trajectory_dict(py, &ex.trajectory)?;
+    d.set_item("cond", ex.cond)?;
+    d.set_item("cond_initial", ex.cond_initial)?;
+    d.set_item("torque_ratio", ex.torque_ratio)?;
+    Ok(d)
+}
+
+/// Position, velocity and acceleration (rows, n) of a Fourier trajectory at times `t`.
+#[pyfunction]
+fn identify_fourier_eval<'py>(
+    py: Python<'py>,
+    period_s: f64,
+    q0: &Bound<'py, PyAny>,
+    a: &Bound<'py, PyAny>,
+    b: &Bound<'py, PyAny>,
+    t: &Bound<'py, PyAny>,
+) -> PyResult<Bound<'py, pyo3::types::PyTuple>> {
+    let tr = trajectory_arg(period_s, q0, a, b)?;
+    let t = dvector("t", t)?;
+    let n = tr.dof();
+    let (mut q, mut dq, mut ddq) = (
+        vec![0.0; t.len() * n],
+        vec![0.0; t.len() * n],
+        vec![0.0; t.len() * n],
+    );
+    for (k, tk) in t.iter().enumerate() {
+        let s = k * n..(k + 1) * n;
+        tr.eval(
+            *tk,
+            &mut q[s.clone()],
+            &mut dq[s.clone()],
+            &mut ddq[s.clone()],
+        );
+    }
+    let rows = t.len();
+    pyo3::types::PyTuple::new(
+        py,
+        [
+            to_py_dmatrix(py, rows, n, &q),
+            to_py_dmatrix(py, rows, n, &dq),
+            to_py_dmatrix(py, rows, n, &ddq),
+        ],
+    )
+}
+
+fn log_dict<'py>(py: Python<'py>, log: &JointLog) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    let (rows, n) = (log.rows(), log.dof);
+    d.set_item("t", PyArray1::from_slice(py, &log.t))?;
+    d.set_item("q", to_py_dmatrix(py, rows, n, &log.q))?;
+    d.set_item("dq", to_py_dmatrix(py, rows, n, &log.dq))?;
+    d.set_item("tau", to_py_dmatrix(py, rows, n, &log.tau))?;
+    Ok(d)
+}
+
+/// Runs a Fourier trajectory on the Rust plant (true model `plant`, viscous `damping`) under
+/// computed-torque tracking with `nominal`: logs {t, q, dq, tau}.
+#[pyfunction]
+#[pyo3(signature = (plant, nominal, period_s, q0, a, b, duration=20.0, dt=1e-3, damping=0.0,
+    kp=100.0, kd=20.0))]
+#[allow(clippy::too_many_arguments)]
+fn identify_run_excitation<'py>(
+    py: Python<'py>,
+    plant: &RobotModel,
+    nominal: &RobotModel,
+    period_s: f64,
+    q0: &Bound<'py, PyAny>,
+    a: &Bound<'py, PyAny>,
+    b: &Bound<'py, PyAny>,
+    duration: f64,
+    dt: f64,
+    damping: f64,
+    kp: f64,
+    kd: f64,
+) -> PyResult<Bound<'py, PyDict>> {
+    let tr = trajectory_arg(period_s, q0, a, b)?;
+    if !(kp.is_finite() && kd.is_finite() && kp >= 0.0 && kd >= 0.0) {
+        return Err(PyValueError::new_err(
+            "kp, kd: must be finite and non-negative",
+        ));
+    }
+    if !(damping.is_finite() && damping >= 0.0) {
+        return Err(PyValueError::new_err(
+            "damping: must be finite and non-negative",
+        ));
+    }
+    let (pm, nm) = (plant.model(), nominal.model());
+    let log = py
+        .detach(|| id::run_on_plant(pm, nm, &tr, duration, dt, damping, TrackingGains { kp, kd }))
+        .map_err(core_err)?;
+    log_dict(py, &log)
+}
+
+/// Runs a scenario (JSON) on the Rust plant logging {t, q, dq, tau} every period and the
+/// adaptive controller's φ̂ every `phi_every` periods ({phi_t, phi_hat}), with the plant's
+/// true parameters `phi_true`.
+#[pyfunction]
+#[pyo3(signature = (scenario_json, urdf, duration=None, phi_every=100))]
+fn identify_run_adaptive<'py>(
+    py: Python<'py>,
+    scenario_json: &str,
+    urdf: &str,
+    duration: Option<f64>,
+    phi_every: usize,
+) -> PyResult<Bound<'py, PyDict>> {
+    let s: Scenario = serde_json::from_str(scenario_json)
+        .map_err(|e| PyValueError::new_err(format!("scenario: {e}")))?;
+    s.validate().map_err(core_err)?;
+    let out = py
+        .detach(|| id::run_adaptive(&s, urdf, duration, phi_every))
+        .map_err(core_err)?;
+    let d = log_dict(py, &out.joints)?;
+    let w = out.phi_true.len();
+    let rows = out.phi_t.len();
+    d.set_item("phi_t", PyArray1::from_slice(py, &out.phi_t))?;
+    if out.phi_hat.is_empty() {
+        d.set_item("phi_hat", to_py_dmatrix(py, 0, w, &[]))?;
+    } else {
+        d.set_item("phi_hat", to_py_dmatrix(py, rows, w, &out.phi_hat))?;
+    }
+    d.set_item("phi_true", PyArray1::from_slice(py, &out.phi_true))?;
+    Ok(d)
+}
+
+pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(identify_log, m)?)?;
+    m.add_function(wrap_pyfunction!(identify_predict, m)?)?;
+    m.add_function(wrap_pyfunction!(identify_base_parameters, m)?)?;
+    m.add_function(wrap_pyfunction!(identify_design_excitation, m)?)?;
+    m.add_function(wrap_pyfunction!(identify_fourier_eval, m)?)?;
+    m.add_function(wrap_pyfunction!(identify_run_excitation, m)?)?;
+    m.add_function(wrap_pyfunction!(identify_run_adaptive, m)?)?;
+    Ok(())
+}
