@@ -254,3 +254,70 @@ class SimController:
     def dt(self) -> float: ...
     def camera(self) -> tuple[F64Array, F64Array, F64Array, F64Array]: ...
     def state(self) -> dict[str, object]: ...
+
+# --- identify (crates/uvs-py/src/identify.rs) ---
+def identify_log(
+    robot: RobotModel,
+    t: ArrayLike,
+    q: ArrayLike,
+    dq: ArrayLike,
+    tau: ArrayLike,
+    friction: str = "viscous",
+    cutoff_hz: float | None = None,
+    stride: int = 1,
+    holdout: float = 0.0,
+    weighting: str | ArrayLike | None = None,
+    ridge: float = 0.0,
+    base_samples: int = 400,
+    seed: int = 1,
+) -> dict: ...
+def identify_predict(
+    robot: RobotModel,
+    t: ArrayLike,
+    q: ArrayLike,
+    dq: ArrayLike,
+    tau: ArrayLike,
+    params: ArrayLike,
+    friction: str = "viscous",
+    cutoff_hz: float | None = None,
+    stride: int = 1,
+    holdout: float = 0.0,
+    base_samples: int = 400,
+    seed: int = 1,
+) -> tuple[F64Array, F64Array, F64Array, float]: ...
+def identify_base_parameters(
+    robot: RobotModel, friction: str = "viscous", samples: int = 400, seed: int = 1
+) -> dict: ...
+def identify_design_excitation(
+    robot: RobotModel,
+    q0: ArrayLike,
+    period_s: float = 10.0,
+    harmonics: int = 5,
+    samples: int = 100,
+    iterations: int = 300,
+    seed: int = 7,
+    friction: str = "viscous",
+    margin: float = 0.1,
+    velocity_fraction: float = 0.5,
+    acceleration: float = 3.0,
+    torque_fraction: float = 0.8,
+) -> dict: ...
+def identify_fourier_eval(
+    period_s: float, q0: ArrayLike, a: ArrayLike, b: ArrayLike, t: ArrayLike
+) -> tuple[F64Array, F64Array, F64Array]: ...
+def identify_run_excitation(
+    plant: RobotModel,
+    nominal: RobotModel,
+    period_s: float,
+    q0: ArrayLike,
+    a: ArrayLike,
+    b: ArrayLike,
+    duration: float = 20.0,
+    dt: float = 1e-3,
+    damping: float = 0.0,
+    kp: float = 100.0,
+    kd: float = 20.0,
+) -> dict[str, F64Array]: ...
+def identify_run_adaptive(
+    scenario_json: str, urdf: str, duration: float | None = None, phi_every: int = 100
+) -> dict[str, F64Array]: ...

@@ -5,6 +5,7 @@ uvs config show NAME|--config FILE  print a scenario's full TOML (defaults inclu
 uvs run NAME|--config FILE [--plant pybullet|rust] [--duration S] [--metrics PATH]
         [--save PATH.rrd | --viewer spawn | --serve] [--set section.key=value ...]
 uvs demo [--duration S] [--save PATH.rrd]
+uvs identify [LOG.parquet | --excite rust|pybullet] [--scenario NAME] [--out ID.json] [...]
 """
 
 from __future__ import annotations
@@ -124,6 +125,66 @@ def cmd_demo(args) -> int:
     return 0
 
 
+def cmd_identify(args) -> int:
+    """Offline identification: from a Parquet log, or from an exciting trajectory run first
+    (``--excite``); with ``--scenario``, compared with that scenario's adaptive estimate."""
+    import numpy as np
+
+    from uvs import identification as ident
+
+    if (args.log is None) == (args.excite is None):
+        raise ValueError("give a LOG.parquet or --excite rust|pybullet (one of the two)")
+    meta = {}
+    if args.log is not None:
+        logs, meta = ident.read_parquet(args.log)
+    else:
+        traj = ident.design_excitation(period_s=args.period, seed=args.seed)
+        print(f"exciting trajectory: cond {traj.cond:.4g} (random start {traj.cond_initial:.4g})")
+        if args.excite == "rust":
+            logs = ident.run_excitation_rust(traj, duration=args.duration)
+        else:
+            logs = ident.run_excitation_pybullet(traj, duration=args.duration)
+        from uvs.robots import gen3_robot
+
+        meta = {"source": f"excitation on the {args.excite} plant", "trajectory": traj.to_dict()}
+        meta["phi_true"] = gen3_robot(reduced=True).parameters().tolist()
+    if args.scenario is not None:
+        run = ident.run_adaptive(args.scenario, args.scenario_duration)
+        if run["phi_hat"].size == 0:
+            raise ValueError(f"--scenario: {args.scenario} adapts no dynamic parameters")
+        logs = {**logs, "phi_t": run["phi_t"], "phi_hat": run["phi_hat"]}
+        meta["scenario"] = args.scenario
+    if args.save_log:
+        ident.write_parquet(logs, args.save_log, meta)
+        print(f"log written to {args.save_log}")
+    res = ident.identify(
+        logs,
+        friction=args.friction,
+        cutoff_hz=args.cutoff,
+        stride=args.stride,
+        holdout=args.holdout,
+        ridge=args.ridge,
+        params_true=meta.get("phi_true"),
+    )
+    print(f"{res.rank} base parameters, cond {res.cond:.4g} (column-scaled {res.cond_scaled:.4g})")
+    print(f"  held-out torque error {res.holdout_error_total:.3%} ({res.n_holdout} samples)")
+    if res.beta_true is not None:
+        rel = np.abs(res.beta - res.beta_true) / np.maximum(np.abs(res.beta_true), 1e-12)
+        print(f"  largest relative error vs truth {rel.max():.3g}")
+    if res.adaptive is not None:
+        a = res.adaptive
+        print(
+            f"  adaptive φ̂ ({meta.get('scenario')}): {a['relative_distance']:.3g} relative distance"
+            f" in base parameters, held-out torque error {a['holdout_error_total']:.3%}"
+        )
+    out = res.to_dict()
+    out["source"] = str(args.log) if args.log else meta.get("source")
+    if args.out:
+        Path(args.out).write_text(json.dumps(out, indent=2) + "\n")
+        print(f"identification written to {args.out}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="uvs", description="Uncalibrated visual servoing.")
     sub = p.add_subparsers(dest="command", required=True)
@@ -159,6 +220,23 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--duration", type=float, help=f"simulated seconds (default {DEMO_DURATION_S})")
     viewer_args(d)
     d.set_defaults(func=cmd_demo)
+
+    i = sub.add_parser("identify", help="identify the dynamic parameters from a logged trajectory")
+    i.add_argument("log", nargs="?", help="a Parquet log (t, q_i, dq_i, tau_i [, phi_hat_k])")
+    i.add_argument("--excite", choices=["rust", "pybullet"], help="run an exciting trajectory")
+    i.add_argument("--duration", type=float, default=20.0, help="excitation length (s)")
+    i.add_argument("--period", type=float, default=10.0, help="excitation period (s)")
+    i.add_argument("--seed", type=int, default=7, help="seed of the excitation design")
+    i.add_argument("--scenario", help="compare with this scenario's adaptive estimate")
+    i.add_argument("--scenario-duration", type=float, help="length of the adaptive run (s)")
+    i.add_argument("--save-log", metavar="PATH.parquet", help="write the log used")
+    i.add_argument("--out", metavar="ID.json", help="write the identification here")
+    i.add_argument("--friction", default="viscous", choices=["none", "viscous", "viscous+coulomb"])
+    i.add_argument("--cutoff", type=float, help="zero-phase low-pass cut-off (Hz)")
+    i.add_argument("--stride", type=int, default=1, help="use every STRIDE-th sample")
+    i.add_argument("--holdout", type=float, default=0.3, help="fraction held out (end of log)")
+    i.add_argument("--ridge", type=float, default=0.0, help="ridge weight toward the URDF")
+    i.set_defaults(func=cmd_identify)
     return p
 
 

@@ -6,8 +6,9 @@ use faer::linalg::solvers::SolveLstsq;
 use faer::Mat;
 
 use super::base::{base_parameters, identification_regressor, BaseParameters, Friction};
+use super::consistency::feasible_standard;
 use super::filter::{butterworth2, filtfilt_columns, second_difference};
-use crate::dynamics::{is_physically_consistent, Data, Model};
+use crate::dynamics::{Data, Model};
 use crate::error::{check_finite, check_len, Result, UvsError};
 
 /// A logged joint-space trajectory: `rows` samples of time, positions, velocities and applied
@@ -55,7 +56,7 @@ impl JointLog {
             });
         }
         let h = (self.t[rows - 1] - self.t[0]) / (rows - 1) as f64;
-        if !(h > 0.0) {
+        if h.is_nan() || h <= 0.0 {
             return Err(UvsError::Domain {
                 arg: "t",
                 reason: "time must increase",
@@ -150,8 +151,9 @@ pub struct Identification {
     pub train_error_total: f64,
     pub holdout_error: Vec<f64>,
     pub holdout_error_total: f64,
-    /// Standard parameters reproducing β̂ and closest to the nominal ones
-    /// ([`nearest_standard`]), 10 per body then friction.
+    /// Standard parameters reproducing β̂: from the ones closest to the nominal
+    /// ([`nearest_standard`]), moved toward physical consistency by alternating projections
+    /// ([`feasible_standard`]); 10 per body then friction.
     pub standard: Vec<f64>,
     /// Whether each body of [`Identification::standard`] is physically consistent (a real mass
     /// distribution). A `true` proves β̂ physically feasible; a `false` is inconclusive.
@@ -563,11 +565,10 @@ pub fn identify_with_base(
     } else {
         (Vec::new(), f64::NAN)
     };
-    let standard = nearest_standard(base, &beta, &pi_nom)?;
-    let physically_consistent = standard[..10 * n]
-        .chunks(10)
-        .map(|p| is_physically_consistent(p, 1e-12))
-        .collect();
+    let nearest = nearest_standard(base, &beta, &pi_nom)?;
+    let feas = feasible_standard(base, &beta, &pi_nom, &nearest, 300)?;
+    let standard = feas.standard;
+    let physically_consistent = feas.consistent;
     Ok(Identification {
         base: base.clone(),
         beta,

@@ -13,6 +13,8 @@
 //! * [`lstsq`] — stacking over the log, (two-step weighted) least squares by QR with standard
 //!   errors, the condition number, a ridge toward the nominal parameters, held-out prediction
 //!   error and a physical-consistency check ([`identify`]).
+//! * [`consistency`] — is there a physically consistent π with `K π = β̂`? (alternating
+//!   projections between the affine set and the pseudo-inertia cones).
 //! * [`excite`] — exciting trajectories (finite Fourier series within the joint limits,
 //!   optimised for the condition number) and their execution on the Rust plant
 //!   ([`excitation_log`] is the one-call entry point for a scenario trajectory kind).
@@ -24,6 +26,7 @@
 
 pub mod adaptive;
 pub mod base;
+pub mod consistency;
 pub mod excite;
 pub mod filter;
 pub mod lstsq;

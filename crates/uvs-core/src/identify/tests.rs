@@ -196,7 +196,15 @@ fn noise_free_plant_log_recovers_the_base_parameters_to_1e6() {
     for (a, b) in back.iter().zip(&id.beta) {
         assert!((a - b).abs() < 1e-8 * (1.0 + b.abs()));
     }
-    assert_eq!(id.physically_consistent.len(), 4);
+    // The payload-carrying truth is a real arm: the search finds a consistent π with K π = β̂.
+    assert_eq!(id.physically_consistent, vec![true; 4]);
+    // −β would make M(q) negative definite: no real arm has it, and the search says so.
+    let neg: Vec<f64> = beta_true.iter().map(|v| -v).collect();
+    let mut pi_nom = nominal.parameters().to_vec();
+    pi_nom.extend([0.0; 4]);
+    let start = nearest_standard(&id.base, &neg, &pi_nom).unwrap();
+    let f = consistency::feasible_standard(&id.base, &neg, &pi_nom, &start, 300).unwrap();
+    assert!(f.consistent.iter().any(|c| !c), "{:?}", f.consistent);
     // A large ridge pulls the estimate to the nominal base parameters.
     let ridge = IdentifyOptions {
         ridge: 1e8,
