@@ -169,12 +169,14 @@ def cmd_identify(args) -> int:
     print(f"{res.rank} base parameters, cond {res.cond:.4g} (column-scaled {res.cond_scaled:.4g})")
     print(f"  held-out torque error {res.holdout_error_total:.3%} ({res.n_holdout} samples)")
     if res.beta_true is not None:
-        rel = np.abs(res.beta - res.beta_true) / np.maximum(np.abs(res.beta_true), 1e-12)
-        print(f"  largest relative error vs truth {rel.max():.3g}")
+        floor = 1e-3 * np.max(np.abs(res.beta_true))
+        rel = np.abs(res.beta - res.beta_true) / np.maximum(np.abs(res.beta_true), floor)
+        print(f"  largest relative error vs the log's phi_true {rel.max():.3g}")
     if res.adaptive is not None:
         a = res.adaptive
         print(
-            f"  adaptive φ̂ ({meta.get('scenario')}): {a['relative_distance']:.3g} relative distance"
+            f"  adaptive φ̂ ({meta.get('scenario', 'from the log')}): "
+            f"{a['relative_distance']:.3g} relative distance"
             f" in base parameters, held-out torque error {a['holdout_error_total']:.3%}"
         )
     out = res.to_dict()

@@ -237,8 +237,10 @@ def identify(
 
 def compare_adaptive(res: Identification, robot: Robot, logs: Mapping, phi_hat) -> dict:
     """The adaptive estimate φ̂ projected onto the identified base parameters (β_a = K [φ̂; 0]):
-    its difference from β̂ in standard errors and relative to |β̂|, and the held-out torque
-    prediction errors of both (the same samples as the identification's)."""
+    its difference from β̂ in standard errors and relative to |β̂|, the relative distance
+    ``‖β_a − β̂‖/‖β̂‖`` over the rigid-body base parameters (friction is not adapted), and the
+    held-out torque prediction error of φ̂ (zero friction: the controller's model) on the same
+    samples as the identification's."""
     ph = np.asarray(phi_hat, np.float64).reshape(-1)
     if ph.size != 10 * robot.dof or not np.all(np.isfinite(ph)):
         raise ValueError(f"phi_hat: expected {10 * robot.dof} finite values, got {ph.size}")
@@ -260,12 +262,16 @@ def compare_adaptive(res: Identification, robot: Robot, logs: Mapping, phi_hat) 
         holdout=o["holdout"],
     )
     scale = np.maximum(np.abs(res.beta), 1e-3 * np.max(np.abs(res.beta)))
+    # Friction is not adapted: the distance is over the rigid-body base parameters only.
+    rigid = np.abs(res.projection[:, 10 * robot.dof :]).sum(axis=1) == 0
+    diff = (beta_a - res.beta)[rigid]
     return {
         "phi_hat": ph,
         "beta_adaptive": beta_a,
+        "rigid_body": rigid,
         "difference_in_std_err": (beta_a - res.beta) / res.std_err,
         "relative_difference": (beta_a - res.beta) / scale,
-        "relative_distance": float(np.linalg.norm(beta_a - res.beta) / np.linalg.norm(res.beta)),
+        "relative_distance": float(np.linalg.norm(diff) / np.linalg.norm(res.beta[rigid])),
         "holdout_error": per,
         "holdout_error_total": float(total),
     }
