@@ -98,7 +98,7 @@ def main(argv=None) -> None:
     ax2.set_ylabel("(β − β̂) / |β̂|")
     ax2.set_yscale("symlog", linthresh=0.01)
     ax2.set_title("(b) every base parameter, relative to the identified value")
-    ax2.legend(fontsize=7, ncol=3)
+    ax2.legend(fontsize=7, ncol=3, loc="upper center", bbox_to_anchor=(0.5, -0.15))
     ax2.grid(alpha=0.3)
     fig.tight_layout()
     fig.savefig(args.out, dpi=110)

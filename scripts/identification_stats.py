@@ -1,12 +1,14 @@
 """Calibration of the identification's standard errors over noise seeds (docs/identification.md).
 
-    python scripts/identification_stats.py [--seeds 50] [--noise 0.01]
+    python scripts/identification_stats.py [--seeds 50] [--noise 0.01] [--pybullet]
 
 Designs the default exciting trajectory, runs it for 20 s on the Rust plant (reduced Gen3, URDF
 parameters, viscous damping 0.1 N·m·s/rad), checks the noise-free recovery, then adds Gaussian
 torque noise of ``--noise`` × each joint's RMS torque for every seed and identifies again. Prints,
 per base parameter, the fraction of seeds whose estimate lies within ±1 and ±1.96 reported
-standard errors of the truth, and the mean of z² = ((β̂ − β)/SE)² (1 if calibrated).
+standard errors of the truth, and the mean of z² = ((β̂ − β)/SE)² (1 if calibrated). With
+``--pybullet``, also runs the trajectory in PyBullet (jointDamping 0.1) and reports the held-out
+torque prediction error without and with the torque noise.
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=50)
     ap.add_argument("--noise", type=float, default=0.01)
+    ap.add_argument("--pybullet", action="store_true")
     args = ap.parse_args(argv)
     robot = gen3_robot(reduced=True)
     damping = 0.1
@@ -61,6 +64,23 @@ def main(argv=None) -> None:
         f"worst parameter within ±1.96 SE in {in2.min():.0%} of the seeds, mean z² "
         f"{np.mean(z**2):.3f} (nominal 1)"
     )
+
+    if args.pybullet:
+        pb = ident.run_excitation_pybullet(traj, robot, duration=20.0, damping=damping)
+        res = uvs.identify(pb, robot, holdout=0.3, params_true=truth)
+        err = np.abs(res.beta - res.beta_true) / np.maximum(np.abs(res.beta_true), floor)
+        print(
+            f"PyBullet, noise-free: held-out torque error {res.holdout_error_total:.2e}, largest "
+            f"relative error vs the URDF (+ jointDamping) {err.max():.2e}"
+        )
+        sd = args.noise * np.sqrt(np.mean(pb["tau"] ** 2, axis=0))
+        noisy = dict(pb, tau=pb["tau"] + sd * rng.normal(size=pb["tau"].shape))
+        res = uvs.identify(noisy, robot, holdout=0.3)
+        per = ", ".join(f"{e:.2%}" for e in res.holdout_error)
+        print(
+            f"PyBullet, {args.noise:.1%} torque noise: held-out torque error "
+            f"{res.holdout_error_total:.2%} (per joint {per})"
+        )
 
 
 if __name__ == "__main__":

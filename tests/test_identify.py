@@ -141,8 +141,18 @@ def test_bad_input_raises_value_error_naming_the_argument(robot, rust_log):
 
 def test_pybullet_identified_parameters_predict_held_out_torques(robot, traj):
     pytest.importorskip("pybullet")
-    logs = ident.run_excitation_pybullet(traj, robot, duration=20.0)
+    logs = ident.run_excitation_pybullet(traj, robot, duration=20.0, damping=0.1)
+    # Noise-free, PyBullet's Featherstone dynamics and the Rust regressor agree to rounding,
+    # PyBullet's jointDamping included (identified as viscous friction).
     res = uvs.identify(logs, robot, holdout=0.3)
-    # A different engine: the identified model predicts the last 6 s to within 2 %.
+    assert res.holdout_error_total < 1e-8, res.holdout_error
+    friction = res.beta[np.abs(res.projection[:, 40:]).sum(axis=1) > 0]
+    np.testing.assert_allclose(friction, 0.1, rtol=1e-6)
+    # With 1 % torque measurement noise the identified model predicts the held-out last 6 s to
+    # within 2 % (the noise itself is 1 %).
+    rng = np.random.default_rng(3)
+    sd = 0.01 * np.sqrt(np.mean(logs["tau"] ** 2, axis=0))
+    noisy = dict(logs, tau=logs["tau"] + sd * rng.normal(size=logs["tau"].shape))
+    res = uvs.identify(noisy, robot, holdout=0.3)
     assert res.holdout_error_total < 0.02, res.holdout_error
-    assert np.all(res.holdout_error < 0.05), res.holdout_error
+    assert np.all(res.holdout_error < 0.02), res.holdout_error
