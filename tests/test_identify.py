@@ -156,3 +156,20 @@ def test_pybullet_identified_parameters_predict_held_out_torques(robot, traj):
     res = uvs.identify(noisy, robot, holdout=0.3)
     assert res.holdout_error_total < 0.02, res.holdout_error
     assert np.all(res.holdout_error < 0.02), res.holdout_error
+
+
+def test_cli_excites_identifies_and_compares_with_a_scenario(tmp_path, capsys):
+    pytest.importorskip("pyarrow")
+    from uvs.cli import main
+
+    out, log = tmp_path / "id.json", tmp_path / "run.parquet"
+    argv = ["identify", "--excite", "rust", "--duration", "10", "--scenario", "leite-translation"]
+    argv += ["--scenario-duration", "2", "--save-log", str(log), "--out", str(out)]
+    assert main(argv) == 0
+    d = json.loads(out.read_text())
+    assert d["holdout_error_total"] < 1e-8 and d["adaptive"] is not None
+    assert np.max(np.abs(np.array(d["beta"]) - np.array(d["beta_true"]))) < 1e-6
+    assert "leite-translation" in capsys.readouterr().out
+    back, meta = ident.read_parquet(log)
+    assert meta["scenario"] == "leite-translation" and back["phi_hat"].shape[1] == 40
+    assert main(["identify"]) == 2
