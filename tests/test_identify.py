@@ -83,6 +83,28 @@ def test_noisy_torques_standard_errors_cover_the_truth(robot, rust_log):
     assert 0.5 < np.mean(z**2) < 1.6
 
 
+def test_zero_phase_filter_handles_encoder_noise(robot, rust_log):
+    # Position noise of 1e-5 rad (velocity 1e-3 rad/s): the raw second difference amplifies it
+    # by 1/h² and the estimate is ruined (errors in the regressor bias least squares); after the
+    # zero-phase 10 Hz low-pass on q, q̇ and τ alike it is accurate again.
+    truth = np.concatenate([robot.parameters(), np.full(4, 0.1)])
+    rng = np.random.default_rng(0)
+    shape = rust_log["q"].shape
+    noisy = dict(
+        rust_log,
+        q=rust_log["q"] + 1e-5 * rng.normal(size=shape),
+        dq=rust_log["dq"] + 1e-3 * rng.normal(size=shape),
+    )
+
+    def error(res):
+        return np.linalg.norm(res.beta - res.beta_true) / np.linalg.norm(res.beta_true)
+
+    raw = uvs.identify(noisy, robot, params_true=truth)
+    filt = uvs.identify(noisy, robot, cutoff_hz=10.0, params_true=truth)
+    assert error(raw) > 0.1 and raw.holdout_error_total > 0.05
+    assert error(filt) < 1e-3 and filt.holdout_error_total < 1e-3
+
+
 def test_parquet_round_trip_and_cli(tmp_path, robot, rust_log):
     pytest.importorskip("pyarrow")
     from uvs.cli import main
