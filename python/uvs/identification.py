@@ -422,10 +422,11 @@ def run_adaptive(scenario="leite-translation", duration: float | None = None, ph
     controller's dynamic-parameter estimate ``phi_hat`` (rows at ``phi_t``), with the plant's
     true parameters ``phi_true``."""
     from uvs import scenarios
-    from uvs.control import _urdf_text
 
     sc = scenarios.load(scenario)
-    return _core.identify_run_adaptive(json.dumps(sc), _urdf_text(sc), duration, int(phi_every))
+    return _core.identify_run_adaptive(
+        json.dumps(sc, allow_nan=False), scenarios.urdf_text(sc), duration, int(phi_every)
+    )
 
 
 # --- Parquet ---------------------------------------------------------------------------------

@@ -482,9 +482,7 @@ fn identify_run_adaptive<'py>(
     duration: Option<f64>,
     phi_every: usize,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let s: Scenario = serde_json::from_str(scenario_json)
-        .map_err(|e| PyValueError::new_err(format!("scenario: {e}")))?;
-    s.validate().map_err(core_err)?;
+    let s = Scenario::from_json(scenario_json).map_err(core_err)?;
     let out = py
         .detach(|| id::run_adaptive(&s, urdf, duration, phi_every))
         .map_err(core_err)?;

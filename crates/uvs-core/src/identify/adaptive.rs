@@ -5,18 +5,17 @@
 //! and noise, [`ScenarioController`]) without its image metrics; it exists so that the final φ̂
 //! can be compared with the identified base parameters (docs/identification.md).
 
-use nalgebra::Vector4;
-
 use super::lstsq::JointLog;
-use crate::dynamics::Model;
 use crate::error::{Result, UvsError};
 use crate::sim::camera::CameraSim;
 use crate::sim::plant::Plant;
-use crate::sim::runner::{ScenarioController, ACTIVE_JOINTS, LOCKED_JOINTS, SEED_SIGN};
+use crate::sim::runner::{ScenarioController, MAX_STEPS};
 use crate::sim::scenario::Scenario;
+use crate::wang_liu::N_MAX;
 
 /// The log of an adaptive run: joint state and torques at every period, and φ̂ every
-/// `phi_every` periods (row-major, `phi_t.len()` rows of `10·dof`).
+/// `phi_every` periods (row-major, `phi_t.len()` rows of `10·dof`; empty if the law adapts
+/// no dynamic parameters).
 #[derive(Debug, Clone, PartialEq)]
 pub struct AdaptiveLog {
     pub joints: JointLog,
@@ -24,17 +23,6 @@ pub struct AdaptiveLog {
     pub phi_hat: Vec<f64>,
     /// The plant's true parameters (URDF, plus the scenario's payload).
     pub phi_true: Vec<f64>,
-}
-
-/// The reduced Gen3 model of the scenarios (active joints 1, 2, 4, 6).
-pub fn scenario_model(urdf: &str, s: &Scenario) -> Result<Model> {
-    Model::from_urdf_str(
-        urdf,
-        "base_link",
-        &s.robot.target_link,
-        Some(&ACTIVE_JOINTS),
-        &LOCKED_JOINTS,
-    )
 }
 
 /// Runs `scenario` on the Rust plant for `duration` s (default: the scenario's), logging every
@@ -55,17 +43,22 @@ pub fn run_adaptive(
         });
     }
     let dt = s.dt;
-    let steps = (duration / dt).round() as usize;
-    let model = scenario_model(urdf, s)?;
-    let q0 = Vector4::from(s.robot.initial_theta).component_mul(&Vector4::from(SEED_SIGN));
+    let steps_f = (duration / dt).round();
+    if !(1.0..=MAX_STEPS as f64).contains(&steps_f) {
+        return Err(UvsError::Domain {
+            arg: "duration",
+            reason: "between one and 36,000,000 control periods",
+        });
+    }
+    let steps = steps_f as usize;
+    let n = ctl.dof();
     let mut plant = Plant::new(
-        model,
-        &s.robot.target_link,
-        s.robot.marker_side,
-        s.robot.marker_z,
+        ctl.model().clone(),
+        s.robot.tip(),
+        ctl.marker_corners(),
         s.robot.damping,
         s.robot.payload_kg,
-        q0.as_slice(),
+        ctl.q0(),
     )?;
     let phi_true = plant.model().parameters().to_vec();
     let c = &s.camera;
@@ -76,7 +69,6 @@ pub fn run_adaptive(
         c.noise_px,
         s.seed ^ 0xC0FFEE,
     )?;
-    let n = 4;
     let mut joints = JointLog {
         dof: n,
         t: Vec::with_capacity(steps),
@@ -92,24 +84,26 @@ pub fn run_adaptive(
             camsim.capture(t, &corners);
         }
         let frame = camsim.deliver(t).filter(|f| f.visible);
-        let q = Vector4::from_column_slice(plant.q());
-        let dq = Vector4::from_column_slice(plant.dq());
-        let tau = ctl.step(
+        let (mut q, mut dq) = ([0.0; N_MAX], [0.0; N_MAX]);
+        q[..n].copy_from_slice(plant.q());
+        dq[..n].copy_from_slice(plant.dq());
+        let mut tau = [0.0; N_MAX];
+        tau[..n].copy_from_slice(ctl.step(
             t,
             dt,
-            &q,
-            &dq,
+            &q[..n],
+            &dq[..n],
             frame.as_ref().map(|f| (f.t_capture, &f.corners)),
-        )?;
+        )?);
         joints.t.push(t);
-        joints.q.extend_from_slice(q.as_slice());
-        joints.dq.extend_from_slice(dq.as_slice());
-        joints.tau.extend_from_slice(tau.as_slice());
+        joints.q.extend_from_slice(&q[..n]);
+        joints.dq.extend_from_slice(&dq[..n]);
+        joints.tau.extend_from_slice(&tau[..n]);
         if step % phi_every == 0 || step + 1 == steps {
             phi_t.push(t);
             phi_hat.extend_from_slice(ctl.dynamics_estimate());
         }
-        plant.step(tau.as_slice(), dt)?;
+        plant.step(&tau[..n], dt)?;
     }
     Ok(AdaptiveLog {
         joints,

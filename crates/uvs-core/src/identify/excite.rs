@@ -459,11 +459,17 @@ pub fn run_on_plant(
             reason: "duration and dt must be positive with dt < duration",
         });
     }
+    // The plant carries a (here unused) 5 cm marker at its tip link.
+    let marker = [
+        [-0.025, 0.025, 0.0],
+        [0.025, 0.025, 0.0],
+        [0.025, -0.025, 0.0],
+        [-0.025, -0.025, 0.0],
+    ];
     let mut plant = Plant::new(
         plant_model.clone(),
         plant_model.tip_link(),
-        0.05,
-        0.0,
+        &marker,
         damping,
         0.0,
         &traj.q0,

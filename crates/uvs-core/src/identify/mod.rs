@@ -33,7 +33,7 @@ pub mod lstsq;
 #[cfg(test)]
 mod tests;
 
-pub use adaptive::{run_adaptive, scenario_model, AdaptiveLog};
+pub use adaptive::{run_adaptive, AdaptiveLog};
 pub use base::{base_parameters, identification_regressor, BaseParameters, Friction};
 pub use excite::{
     add_torque_noise, design_excitation, excitation_condition, run_on_plant, Excitation,
