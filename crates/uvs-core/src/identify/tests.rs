@@ -286,3 +286,39 @@ fn bad_input_is_an_error_not_a_panic() {
     assert!(Friction::parse("dry").is_err());
     assert!(FourierTrajectory::new(-1.0, 3, &Q0, &[0.0; 12], &[0.0; 12]).is_err());
 }
+
+fn scenario(name: &str) -> crate::sim::scenario::Scenario {
+    let text = std::fs::read_to_string(format!(
+        "{}/../../python/uvs/scenarios/{name}.toml",
+        env!("CARGO_MANIFEST_DIR")
+    ))
+    .unwrap();
+    crate::sim::scenario::Scenario::from_toml(&text).unwrap()
+}
+
+#[test]
+fn adaptive_run_logs_the_estimate_and_the_runners_joint_state() {
+    let s = scenario("leite-translation");
+    let out = run_adaptive(&s, GEN3, Some(1.0), 250).unwrap();
+    assert_eq!(out.joints.rows(), 1000);
+    assert_eq!(out.phi_t, vec![0.0, 0.25, 0.5, 0.75, 0.999]);
+    assert_eq!(out.phi_hat.len(), 5 * 40);
+    // The estimate starts off the truth (dynamics_error = 0.3) and adapts.
+    let first = &out.phi_hat[..40];
+    let last = &out.phi_hat[160..];
+    assert!(first
+        .iter()
+        .zip(&out.phi_true)
+        .any(|(a, b)| (a - b).abs() > 0.1 * b.abs()));
+    assert!(first.iter().zip(last).any(|(a, b)| a != b));
+    // Same loop as the batch runner: the same joint trajectory.
+    let run = crate::sim::runner::run(&s, GEN3, Some(1.0)).unwrap();
+    let q = &run.channel("q").unwrap().data;
+    let every = s.log_every;
+    for (k, row) in q.chunks(4).enumerate() {
+        assert_eq!(row, &out.joints.q[4 * k * every..4 * k * every + 4]);
+    }
+    // The IBVS baseline adapts no dynamics.
+    let ibvs = run_adaptive(&scenario("ibvs-baseline"), GEN3, Some(0.01), 1).unwrap();
+    assert!(ibvs.phi_hat.is_empty());
+}
