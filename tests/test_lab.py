@@ -93,6 +93,26 @@ def test_pybullet_plant_matches_rust_plant_with_ideal_vision(name):
     assert m["frames"] == mr["frames"] and m["frames_lost"] == 0
 
 
+@pytest.mark.parametrize("name", ["ibvs-baseline", "leite-translation"])
+def test_both_plants_draw_the_same_camera_noise(name):
+    """Frame timing and pixel noise come from one clock (uvs_core::sim::camera::FrameClock) on
+    both plants: with 0.2 px of noise and 20 ms of latency the ideal-vision PyBullet run still
+    reproduces the Rust plant to 1e-4 px, sample by sample."""
+    sc = uvs.scenarios.load(name, {"camera": {"noise_px": 0.2, "latency_s": 0.02}})
+    run = LabRun(sc, duration=2.0, vision="ideal")
+    try:
+        m = run.run(progress=False)
+    finally:
+        run.close()
+    logs, mr = uvs.run_rust(sc, duration=2.0)
+    np.testing.assert_allclose(run.logs["error_px"], logs["error_px"], atol=1e-4)
+    assert abs(m["rms_px_last"] - mr["rms_px_last"]) < 1e-5
+    # and the noise is really there: without it the run differs
+    clean = uvs.scenarios.load(name, {"camera": {"latency_s": 0.02}})
+    logs0, _ = uvs.run_rust(clean, duration=2.0)
+    assert np.abs(logs0["error_px"] - logs["error_px"]).max() > 1e-2
+
+
 def test_detections_are_converted_to_the_scenario_image_frame():
     """The tiny renderer's principal point is (W/2, H/2 - 1); the scenario's (the controller's)
     is (W/2, H/2). Detected corners + pp_shift must match the scenario camera's projection M."""

@@ -95,13 +95,12 @@ class IdealCameraStream:
     """
 
     def __init__(self, spec, world, marker, *, seed: int = 0) -> None:
+        from uvs import _core
         from uvs.sim import PinholeCamera
 
         self.spec, self.world, self.marker = spec, world, marker
         self.camera = PinholeCamera(spec, renderer="tiny")
-        self.period = 1.0 / spec.rate_hz
-        self._rng = np.random.default_rng(seed)
-        self._next_index = 0
+        self._clock = _core.FrameClock(spec.rate_hz, spec.latency_s, spec.noise_px, int(seed))
         self._pending: list = []
         self.frames_captured = 0
         self.frames_lost = 0
@@ -115,28 +114,27 @@ class IdealCameraStream:
         from uvs.sim.vision import Detection
 
         t = self.world.t if t is None else float(t)
-        if t + 1e-9 >= self._next_index * self.period:
+        if self._clock.due(t):
+            idx, t_deliver, noise = self._clock.expose(t)
             px = self.camera.project(self.marker.corners_world(self.world))
             ok = not self.hidden and bool(
                 np.all(self.camera.in_view(self.marker.corners_world(self.world)))
             )
             det = Detection.from_corners(self.marker.marker_id, px) if ok else None
-            self._pending.append((t + self.spec.latency_s, self.frames_captured, t, det))
+            self._pending.append((t_deliver, idx, t, det, noise))
             self.frames_captured += 1
-            self._next_index = int(math.floor((t + 1e-9) / self.period)) + 1
         out = []
-        while self._pending and self._pending[0][0] <= t + 1e-9:
+        while self._pending and self._clock.deliverable(self._pending[0][0], t):
             out.append(self._deliver(*self._pending.pop(0)))
         return out
 
-    def _deliver(self, t_deliver, idx, t_capture, clean):
+    def _deliver(self, t_deliver, idx, t_capture, clean, noise):
         from uvs.sim.camera import Frame
         from uvs.sim.vision import Detection
 
         det = clean
         if clean is not None and self.spec.noise_px > 0:
-            noisy = clean.corners + self._rng.normal(0.0, self.spec.noise_px, size=(4, 2))
-            det = Detection.from_corners(clean.marker_id, noisy)
+            det = Detection.from_corners(clean.marker_id, clean.corners + noise)
         visible = det is not None
         if not visible:
             self.frames_lost += 1

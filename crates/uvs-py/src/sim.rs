@@ -392,6 +392,55 @@ impl SimMetrics {
     }
 }
 
+/// The camera's frame timing and pixel noise (`uvs_core::sim::camera::FrameClock`): the one
+/// implementation the Rust plant and the PyBullet lab share.
+#[pyclass(name = "FrameClock", module = "uvs._core")]
+pub struct PyFrameClock {
+    inner: uvs_core::sim::camera::FrameClock,
+}
+
+#[pymethods]
+impl PyFrameClock {
+    #[new]
+    fn new(rate_hz: f64, latency_s: f64, noise_px: f64, seed: u64) -> PyResult<Self> {
+        Ok(PyFrameClock {
+            inner: uvs_core::sim::camera::FrameClock::new(rate_hz, latency_s, noise_px, seed)
+                .map_err(core_err)?,
+        })
+    }
+    /// Whether a frame is due at `t`.
+    fn due(&self, t: f64) -> bool {
+        self.inner.due(t)
+    }
+    /// Exposes a frame at `t`: (index, delivery time, its corner noise (4, 2) in px).
+    fn expose<'py>(
+        &mut self,
+        py: Python<'py>,
+        t: f64,
+    ) -> PyResult<(u64, f64, Bound<'py, numpy::PyArray2<f64>>)> {
+        if !t.is_finite() {
+            return Err(PyValueError::new_err("t: not finite"));
+        }
+        let (i, td) = self.inner.expose(t);
+        let mut n = [Vector2::zeros(); 4];
+        self.inner.add_noise(&mut n);
+        let flat: Vec<f64> = n.iter().flat_map(|p| [p.x, p.y]).collect();
+        Ok((i, td, to_py_dmatrix(py, 4, 2, &flat)))
+    }
+    /// Whether a frame to be delivered at `t_deliver` is due at `t`.
+    fn deliverable(&self, t_deliver: f64, t: f64) -> bool {
+        self.inner.deliverable(t_deliver, t)
+    }
+    #[getter]
+    fn exposed(&self) -> u64 {
+        self.inner.exposed()
+    }
+    #[getter]
+    fn period(&self) -> f64 {
+        self.inner.period()
+    }
+}
+
 /// Runs a scenario on the Rust plant: (logs {name: (rows, width) array}, metrics dict).
 #[pyfunction]
 #[pyo3(signature = (scenario, urdf, duration=None))]
@@ -450,6 +499,7 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyScenario>()?;
     m.add_class::<SimController>()?;
     m.add_class::<SimMetrics>()?;
+    m.add_class::<PyFrameClock>()?;
     m.add_function(wrap_pyfunction!(sim_scenario_normalize, m)?)?;
     m.add_function(wrap_pyfunction!(sim_scenario_to_toml, m)?)?;
     m.add_function(wrap_pyfunction!(sim_laws, m)?)?;

@@ -424,12 +424,14 @@ class _Immediate:
 class CameraStream:
     """Frames of a fixed camera looking at ``world``, on the camera's own clock.
 
-    Call `update()` once after every physics step: it captures a frame when one is due (frame k
-    is due at t = k / rate_hz, sim time, and shows the state of the first step at or after that
-    instant), and returns the frames whose delivery time t_capture + latency_s has come (usually
-    none, sometimes one). Delivered features carry Gaussian noise of std ``noise_px`` on each
-    corner coordinate (seeded RNG, applied at delivery in frame order), with centroid and area
-    recomputed from the noisy corners.
+    Call `update()` once after every physics step: it captures a frame when one is due and
+    returns the frames whose delivery time t_capture + latency_s has come (usually none,
+    sometimes one). The timing and the noise come from the Rust plant's own clock
+    (`uvs._core.FrameClock`, `uvs_core::sim::camera::FrameClock`): frame k is exposed at the first
+    step at or after k / rate_hz (sim time), delivered latency_s later, and its detected corners
+    carry the Gaussian noise (std ``noise_px`` per coordinate) that the clock drew for that frame
+    (seeded with the scenario's ``seed``), with centroid and area recomputed from the noisy
+    corners.
 
     worker:
       * ``"none"``: render in the world's own client, synchronously;
@@ -476,8 +478,9 @@ class CameraStream:
             if worker == "none"
             else ("tiny" if renderer == "auto" and not egl_available() else renderer)
         )
-        self._rng = np.random.default_rng(seed)
-        self._next_index = 0
+        from uvs import _core
+
+        self._clock = _core.FrameClock(spec.rate_hz, spec.latency_s, spec.noise_px, int(seed))
         self._pending: collections.deque = collections.deque()
         self.frames_captured = 0
         self.frames_lost = 0
@@ -500,23 +503,18 @@ class CameraStream:
         self.camera = PinholeCamera(spec, renderer=self.renderer)
 
     # -------------------------------------------------------------------------------------
-    def next_capture_time(self) -> float:
-        return self._next_index * self.period
-
     def update(self, t: float | None = None) -> list[Frame]:
         """Capture if a frame is due at sim time ``t`` (default: world.t); return due frames."""
         t = self.world.t if t is None else float(t)
-        if t + _EPS >= self._next_index * self.period:
+        if self._clock.due(t):
             self._capture(t)
-            # skip frames that fell inside the same physics step (rate above 1/dt)
-            self._next_index = int(math.floor((t + _EPS) / self.period)) + 1
         out = []
-        while self._pending and self._pending[0][0] <= t + _EPS:
+        while self._pending and self._clock.deliverable(self._pending[0][0], t):
             out.append(self._deliver(*self._pending.popleft()))
         return out
 
     def _capture(self, t: float) -> None:
-        idx = self.frames_captured
+        idx, t_deliver, noise = self._clock.expose(t)
         self.frames_captured += 1
         if self.worker == "none":
             rgb = self.camera.render(self.world.client)
@@ -529,16 +527,15 @@ class CameraStream:
             state = self.world.render_state()
             scene = self.world.description()["scene"]
             fut = self._pool.submit(_process_job, state, scene, self.keep_rgb)
-        self._pending.append((t + self.spec.latency_s, idx, t, fut))
+        self._pending.append((t_deliver, idx, t, fut, noise))
 
-    def _deliver(self, t_deliver: float, idx: int, t_capture: float, fut) -> Frame:
+    def _deliver(self, t_deliver: float, idx: int, t_capture: float, fut, noise) -> Frame:
         from uvs.sim.vision import Detection
 
         rgb, clean = fut.result()
         det = clean
         if clean is not None and self.spec.noise_px > 0:
-            noisy = clean.corners + self._rng.normal(0.0, self.spec.noise_px, size=(4, 2))
-            det = Detection.from_corners(clean.marker_id, noisy)
+            det = Detection.from_corners(clean.marker_id, clean.corners + noise)
         visible = det is not None
         if not visible:
             self.frames_lost += 1

@@ -62,13 +62,7 @@ pub fn run_adaptive(
     )?;
     let phi_true = plant.model().parameters().to_vec();
     let c = &s.camera;
-    let mut camsim = CameraSim::new(
-        *ctl.camera(),
-        c.rate_hz,
-        c.latency_s,
-        c.noise_px,
-        s.seed ^ 0xC0FFEE,
-    )?;
+    let mut camsim = CameraSim::new(*ctl.camera(), c.rate_hz, c.latency_s, c.noise_px, s.seed)?;
     let mut joints = JointLog {
         dof: n,
         t: Vec::with_capacity(steps),

@@ -230,17 +230,99 @@ pub struct Frame {
 
 const QUEUE: usize = 64;
 
-/// Frame timing: exposes a frame every `1/rate_hz` s of simulated time and delivers it
-/// `latency_s` later, with Gaussian pixel noise of standard deviation `noise_px` on each corner.
+/// The timing and the noise of a camera, the one implementation both plants use: frame `i` is
+/// exposed at the first control period at or after `i / rate_hz` (frames that would fall inside
+/// one period are skipped), delivered `latency_s` after its exposure, and carries independent
+/// Gaussian noise of standard deviation `noise_px` on each corner coordinate — eight draws per
+/// exposed frame, visible or not, in exposure order (so the noise stream depends on the frame
+/// index only). The Rust plant projects the marker through [`CameraSim`]; the PyBullet lab renders
+/// and detects, and asks this clock when to expose, when to deliver and how much noise to add.
+#[derive(Debug, Clone)]
+pub struct FrameClock {
+    period: f64,
+    latency_s: f64,
+    noise_px: f64,
+    next_capture: f64,
+    exposed: u64,
+    rng: Rng,
+}
+
+/// Mixed into a scenario's seed for the camera noise (so it is independent of the estimate draws).
+pub const CAMERA_SEED_SALT: u64 = 0xC0FFEE;
+
+impl FrameClock {
+    /// `rate_hz > 0`, `latency_s ≥ 0`, `noise_px ≥ 0`; `seed` is the scenario's seed (the noise
+    /// stream is seeded with `seed ^ CAMERA_SEED_SALT`).
+    pub fn new(rate_hz: f64, latency_s: f64, noise_px: f64, seed: u64) -> Result<Self> {
+        check_finite("camera.rate_hz", &[rate_hz, latency_s, noise_px])?;
+        if rate_hz <= 0.0 || latency_s < 0.0 || noise_px < 0.0 {
+            return Err(UvsError::Domain {
+                arg: "camera.rate_hz",
+                reason: "rate must be positive, latency and noise non-negative",
+            });
+        }
+        Ok(FrameClock {
+            period: 1.0 / rate_hz,
+            latency_s,
+            noise_px,
+            next_capture: 0.0,
+            exposed: 0,
+            rng: Rng::new(seed ^ CAMERA_SEED_SALT),
+        })
+    }
+
+    /// Whether a frame is due at time `t` (then call [`FrameClock::expose`]).
+    pub fn due(&self, t: f64) -> bool {
+        t + 1e-12 >= self.next_capture
+    }
+
+    /// Registers the exposure of a frame at `t`; returns its index and delivery time.
+    pub fn expose(&mut self, t: f64) -> (u64, f64) {
+        self.next_capture += self.period;
+        if self.next_capture <= t {
+            self.next_capture = t + self.period;
+        }
+        let i = self.exposed;
+        self.exposed += 1;
+        (i, t + self.latency_s)
+    }
+
+    /// Whether a frame to be delivered at `t_deliver` is due at `t`.
+    pub fn deliverable(&self, t_deliver: f64, t: f64) -> bool {
+        t_deliver <= t + 1e-12
+    }
+
+    /// The pixel noise of one exposed frame (eight draws), added to `corners`.
+    pub fn add_noise(&mut self, corners: &mut [Vector2<f64>; 4]) {
+        for c in corners.iter_mut() {
+            let n = Vector2::new(self.rng.normal(), self.rng.normal());
+            *c += n * self.noise_px;
+        }
+    }
+
+    /// Frames exposed so far.
+    pub fn exposed(&self) -> u64 {
+        self.exposed
+    }
+    /// The frame period (s), latency (s) and noise (px).
+    pub fn period(&self) -> f64 {
+        self.period
+    }
+    pub fn latency_s(&self) -> f64 {
+        self.latency_s
+    }
+    pub fn noise_px(&self) -> f64 {
+        self.noise_px
+    }
+}
+
+/// The Rust plant's camera: a [`FrameClock`] and the exact projection of the marker's corners,
+/// with the frames in flight (allocation-free).
 #[derive(Debug, Clone)]
 pub struct CameraSim {
     pub camera: PinholeCamera,
-    pub rate_hz: f64,
-    pub latency_s: f64,
-    pub noise_px: f64,
-    next_capture: f64,
-    queue: [Option<Frame>; QUEUE],
-    rng: Rng,
+    pub clock: FrameClock,
+    queue: [Option<(f64, Frame)>; QUEUE],
 }
 
 impl CameraSim {
@@ -251,13 +333,7 @@ impl CameraSim {
         noise_px: f64,
         seed: u64,
     ) -> Result<Self> {
-        check_finite("camera.rate_hz", &[rate_hz, latency_s, noise_px])?;
-        if rate_hz <= 0.0 || latency_s < 0.0 || noise_px < 0.0 {
-            return Err(UvsError::Domain {
-                arg: "camera.rate_hz",
-                reason: "rate must be positive, latency and noise non-negative",
-            });
-        }
+        let clock = FrameClock::new(rate_hz, latency_s, noise_px, seed)?;
         if latency_s * rate_hz > (QUEUE - 2) as f64 {
             return Err(UvsError::Domain {
                 arg: "camera.latency_s",
@@ -266,36 +342,28 @@ impl CameraSim {
         }
         Ok(CameraSim {
             camera,
-            rate_hz,
-            latency_s,
-            noise_px,
-            next_capture: 0.0,
+            clock,
             queue: [None; QUEUE],
-            rng: Rng::new(seed),
         })
     }
 
     /// Whether a frame is due at time `t` (then call [`CameraSim::capture`]).
     pub fn due(&self, t: f64) -> bool {
-        t + 1e-12 >= self.next_capture
+        self.clock.due(t)
     }
 
     /// Exposes a frame of the marker corners (world coordinates) at time `t`.
     pub fn capture(&mut self, t: f64, corners_world: &[Vector3<f64>; 4]) {
-        self.next_capture += 1.0 / self.rate_hz;
-        if self.next_capture <= t {
-            self.next_capture = t + 1.0 / self.rate_hz;
-        }
+        let (_, t_deliver) = self.clock.expose(t);
         let mut px = [Vector2::zeros(); 4];
         let mut visible = true;
         for (o, c) in px.iter_mut().zip(corners_world.iter()) {
             match self.camera.project(c) {
-                Some(p) if self.camera.in_image(&p) => {
-                    *o = p + Vector2::new(self.rng.normal(), self.rng.normal()) * self.noise_px;
-                }
+                Some(p) if self.camera.in_image(&p) => *o = p,
                 _ => visible = false,
             }
         }
+        self.clock.add_noise(&mut px);
         let centroid = quad_centroid(&px);
         let frame = Frame {
             t_capture: t,
@@ -305,7 +373,7 @@ impl CameraSim {
             area: quad_area(&px),
         };
         if let Some(slot) = self.queue.iter_mut().find(|s| s.is_none()) {
-            *slot = Some(frame);
+            *slot = Some((t_deliver, frame));
         }
     }
 
@@ -314,8 +382,8 @@ impl CameraSim {
     pub fn deliver(&mut self, t: f64) -> Option<Frame> {
         let mut best: Option<Frame> = None;
         for slot in self.queue.iter_mut() {
-            if let Some(f) = slot {
-                if f.t_capture + self.latency_s <= t + 1e-12 {
+            if let Some((td, f)) = slot {
+                if self.clock.deliverable(*td, t) {
                     if best.map(|b| f.t_capture > b.t_capture).unwrap_or(true) {
                         best = Some(*f);
                     }

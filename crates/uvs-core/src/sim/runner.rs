@@ -349,13 +349,7 @@ pub fn run_with(
         ctl.q0(),
     )?;
     let c = &s.camera;
-    let mut camsim = CameraSim::new(
-        *ctl.camera(),
-        c.rate_hz,
-        c.latency_s,
-        c.noise_px,
-        s.seed ^ 0xC0FFEE,
-    )?;
+    let mut camsim = CameraSim::new(*ctl.camera(), c.rate_hz, c.latency_s, c.noise_px, s.seed)?;
     let features = ctl.features();
     let feat_w = features.width();
     let est_w = ctl.estimate_names().len();

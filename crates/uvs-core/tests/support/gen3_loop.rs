@@ -128,7 +128,7 @@ impl Setup {
             c.rate_hz,
             c.latency_s,
             c.noise_px,
-            self.scenario.seed ^ 0xC0FFEE,
+            self.scenario.seed,
         )
         .expect("camera sim")
     }
@@ -150,14 +150,8 @@ impl Setup {
         let mut plant = self.plant();
         let mut camsim = self.camera_sim();
         if every_step {
-            camsim = CameraSim::new(
-                self.cam,
-                1.0 / dt,
-                0.0,
-                s.camera.noise_px,
-                s.seed ^ 0xC0FFEE,
-            )
-            .expect("camera sim");
+            camsim = CameraSim::new(self.cam, 1.0 / dt, 0.0, s.camera.noise_px, s.seed)
+                .expect("camera sim");
         }
         let mut ctl = self.controller();
         let mut out = Vec::with_capacity(steps);
