@@ -1,16 +1,30 @@
 """The ``uvs`` command line.
 
+uvs --version
 uvs scenarios                       list the built-in scenarios
 uvs config show NAME|--config FILE  print a scenario's full TOML (defaults included)
-uvs run NAME|--config FILE [--plant pybullet|rust] [--duration S] [--metrics PATH]
-        [--save PATH.rrd | --viewer spawn | --serve] [--set section.key=value ...]
-uvs demo [--duration S] [--save PATH.rrd]
+uvs run NAME|--config FILE [--plant pybullet|rust] [--duration S] [--set section.key=value ...]
+        [--metrics PATH.json] [--logs PATH.parquet] [--json] [--quiet]
+        [--save PATH.rrd | --viewer spawn | --serve [--grpc-port N] [--web-port N]]
+uvs demo [--duration S] [--save PATH.rrd] ...     (the same options as run, PyBullet plant)
+uvs plot RUN.parquet --out DIR      the figures of a run (PNG)
+
+Conventions: results (the summary, or with ``--json`` the metrics as JSON) go to stdout;
+progress, diagnostics and errors to stderr. Errors are one line, ``uvs: error: ...``, exit 2.
+Output paths are checked before a run starts. Ctrl-C stops a run: exit 130, no traceback (a
+PyBullet run stops within a step and still writes its partial metrics, logs and recording).
+``--viewer`` and ``--serve`` need the PyBullet plant (a Rust-plant run is over before a viewer
+could show it); ``--save`` works on both (a Rust-plant recording holds its logged time series
+and the moving arm).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
+import math
+import os
 import sys
 import tomllib
 from pathlib import Path
@@ -19,6 +33,13 @@ from uvs import scenarios
 
 DEMO_SCENARIO = scenarios.DEMO_SCENARIO
 DEMO_DURATION_S = scenarios.DEMO_DURATION_S
+
+#: Exit status after Ctrl-C (128 + SIGINT), the shell convention.
+EXIT_INTERRUPTED = 130
+
+
+class _Interrupted(Exception):
+    """A run ended by Ctrl-C (its partial results, if any, have been written)."""
 
 
 def _override(assignments: list[str]) -> dict:
@@ -49,19 +70,224 @@ def _scenario(args) -> dict:
     return scenarios.load(source, _override(getattr(args, "set", None) or []))
 
 
-def _print_metrics(metrics: dict) -> None:
-    keys = ("rms_px_last", "max_px_last", "area_err_rel_last", "max_abs_torque", "steps")
-    keys += ("frames", "frames_lost", "wall_s", "realtime_factor")
-    for k in keys:
+def _check_output(path: str | None, option: str, suffixes: tuple[str, ...] = ()) -> None:
+    """Refuse an output path that cannot be written, before anything runs."""
+    if path is None:
+        return
+    p = Path(path)
+    if str(path) == "" or p.is_dir() or str(path).endswith(os.sep):
+        raise ValueError(f"{option}: {path!r} is a directory, expected a file path")
+    parent = p.parent
+    if not parent.is_dir():
+        raise ValueError(f"{option}: directory {str(parent)!r} does not exist")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise ValueError(f"{option}: directory {str(parent)!r} is not writable")
+    if p.exists() and not os.access(p, os.W_OK):
+        raise ValueError(f"{option}: {path!r} is not writable")
+    if suffixes and p.suffix.lower() not in suffixes:
+        raise ValueError(f"{option}: expected a {' or '.join(suffixes)} file, got {path!r}")
+
+
+def _fmt(v) -> str:
+    if v is None:
+        return "n/a"
+    if isinstance(v, float):
+        return f"{v:.4g}"
+    return str(v)
+
+
+#: The summary printed for a run on either plant (key, label).
+SUMMARY_KEYS = (
+    ("rms_px_last", "image error rms, last 20 % (px)"),
+    ("max_px_last", "image error max, last 20 % (px)"),
+    ("area_err_rel_last", "area error max, last 20 % (rel.)"),
+    ("max_abs_torque", "max |tau| (N·m)"),
+    ("torque_within_limits", "torque within limits"),
+    ("steps", "control periods run"),
+    ("frames", "camera frames"),
+    ("frames_lost", "frames without the marker"),
+    ("wall_s", "wall time (s)"),
+    ("realtime_factor", "real-time factor"),
+)
+
+
+def _summary(metrics: dict) -> str:
+    head = f"{metrics['scenario']} on the {metrics['plant']} plant"
+    if metrics.get("duration_s") is not None:
+        head += f", {metrics['duration_s']:g} s simulated"
+    if metrics.get("interrupted"):
+        head += " (interrupted: partial results)"
+    lines = [head + ":"]
+    for k, label in SUMMARY_KEYS:
         if k in metrics:
-            v = metrics[k]
-            print(f"  {k:<20} {v:.4g}" if isinstance(v, float) else f"  {k:<20} {v}")
+            lines.append(f"  {label:<36} {_fmt(metrics[k])}")
+    for key, label in (
+        ("metrics_path", "metrics"),
+        ("logs_path", "logs"),
+        ("recording", "recording"),
+    ):
+        if metrics.get(key):
+            extra = f"  (open it with: rerun {metrics[key]})" if key == "recording" else ""
+            lines.append(f"  {label:<36} {metrics[key]}{extra}")
+    return "\n".join(lines)
 
 
-def _write_metrics(metrics: dict, path: str | None) -> None:
-    if path:
-        Path(path).write_text(json.dumps(metrics, indent=2, sort_keys=True) + "\n")
-        print(f"metrics written to {path}")
+def _json_safe(x):
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    if isinstance(x, dict):
+        return {k: _json_safe(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [_json_safe(v) for v in x]
+    return x
+
+
+def _write_json(path: Path, data: dict) -> None:
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    tmp.write_text(json.dumps(_json_safe(data), indent=2, sort_keys=True) + "\n")
+    os.replace(tmp, path)
+
+
+@contextlib.contextmanager
+def _stdout_to_stderr():
+    """Send what C code prints on fd 1 (pybullet's banner) to stderr: stdout is for results."""
+    sys.stdout.flush()
+    saved = os.dup(1)
+    try:
+        os.dup2(2, 1)
+        yield
+    finally:
+        sys.stdout.flush()
+        os.dup2(saved, 1)
+        os.close(saved)
+
+
+def _run_rust(sc: dict, args) -> tuple[dict, dict]:
+    """The Rust-plant run on a worker thread: the main thread stays responsive to Ctrl-C (the
+    run itself cannot be stopped from Python; the process exits without waiting for it)."""
+    import threading
+
+    from uvs.control import run_rust
+
+    out: dict = {}
+
+    def work():
+        try:
+            out["result"] = run_rust(sc, args.duration)
+        except BaseException as exc:  # re-raised in the main thread
+            out["error"] = exc
+
+    th = threading.Thread(target=work, name="uvs-rust-run", daemon=True)
+    th.start()
+    while th.is_alive():
+        th.join(0.05)
+    if "error" in out:
+        raise out["error"]
+    logs, metrics = out["result"]
+    return logs, dict(metrics)
+
+
+def _record_rust(path: str, sc: dict, logs: dict | None, interrupted: bool) -> str:
+    """A Rerun recording of a Rust-plant run from its logs: the time series of the dashboard,
+    the arm moved by its joint angles and the events; with ``logs=None`` (interrupted before the
+    run returned) the static scene and the event only, still a complete .rrd."""
+    from uvs.robots import GEN3_ACTIVE, GEN3_LOCKED, gen3_urdf
+    from uvs.viz import Dashboard
+
+    with Dashboard("save", path) as dash:
+        dash.log_robot_model(gen3_urdf(sc["robot"]["variant"], locked=GEN3_LOCKED))
+        dash.log_event(0.0, f"{sc['name']}: {sc['controller']['kind']} controller, Rust plant")
+        if logs is not None:
+            dash.log_logs(logs, kind=sc["controller"]["kind"], joints=GEN3_ACTIVE)
+        if interrupted:
+            t_end = float(logs["t"][-1]) if logs is not None and len(logs["t"]) else 0.0
+            dash.log_event(t_end, "interrupted (Ctrl-C)", level="WARN")
+    return path
+
+
+def _run(sc: dict, args, *, plant: str) -> dict:
+    """Run, write the requested outputs, return the metrics (raises _Interrupted after writing
+    the partial outputs if Ctrl-C ended the run)."""
+    duration = args.duration
+    scenarios.run_steps(sc, duration)  # bounded, with one clear line, before anything starts
+    logs = None
+    interrupted = False
+    if plant == "rust":
+        try:
+            logs, metrics = _run_rust(sc, args)
+        except KeyboardInterrupt:
+            interrupted = True
+            metrics = {"steps": None}
+            if args.save:
+                _record_rust(args.save, sc, None, True)
+            print("uvs: interrupted (the Rust plant returns no partial results)", file=sys.stderr)
+            raise _Interrupted from None
+        metrics["duration_s"] = duration if duration is not None else sc["duration_s"]
+        if args.save:
+            metrics["recording"] = _record_rust(args.save, sc, logs, interrupted)
+    else:
+        with _stdout_to_stderr():
+            from uvs.lab import run_pybullet
+
+            logs, metrics = run_pybullet(
+                sc,
+                duration=duration,
+                viewer=args.viewer,
+                serve=args.serve,
+                save=args.save,
+                progress=not args.quiet,
+                summary=False,
+                with_logs=True,
+                grpc_port=args.grpc_port,
+                web_port=args.web_port,
+            )
+        interrupted = bool(metrics.get("interrupted"))
+    metrics = {"scenario": sc["name"], "plant": plant, **metrics}
+    if args.logs:
+        from uvs.results import save_logs
+
+        save_logs(args.logs, logs, scenario=sc, metrics=_json_safe(metrics), plant=plant)
+        metrics["logs_path"] = args.logs
+    if args.metrics:
+        metrics["metrics_path"] = args.metrics
+        _write_json(Path(args.metrics), metrics)
+    if args.json:
+        print(json.dumps(_json_safe(metrics), indent=2, sort_keys=True))
+    else:
+        print(_summary(metrics))
+    sys.stdout.flush()
+    if interrupted:
+        raise _Interrupted
+    return metrics
+
+
+def _check_run_args(args, plant: str) -> None:
+    if plant == "rust":
+        for opt, val in (("--viewer", args.viewer), ("--serve", args.serve)):
+            if val:
+                raise ValueError(
+                    f"{opt}: needs the PyBullet plant (--plant pybullet); a Rust-plant run ends "
+                    f"before a viewer could show it: record it with --save PATH.rrd instead"
+                )
+        for opt, val in (("--grpc-port", args.grpc_port), ("--web-port", args.web_port)):
+            if val is not None:
+                raise ValueError(f"{opt}: only with --serve")
+    elif (args.grpc_port is not None or args.web_port is not None) and not args.serve:
+        raise ValueError("--grpc-port/--web-port: only with --serve")
+    if sum(bool(x) for x in (args.save, args.viewer, args.serve)) > 1 and not (
+        args.viewer and args.save
+    ):
+        raise ValueError(
+            "--save, --viewer and --serve: choose one (--viewer spawn may take --save)"
+        )
+    _check_output(args.save, "--save", (".rrd",))
+    _check_output(args.metrics, "--metrics")
+    _check_output(args.logs, "--logs", (".parquet",))
+    if args.logs:
+        try:
+            import pyarrow  # noqa: F401
+        except ImportError:
+            raise ValueError("--logs: needs pyarrow (pip install pyarrow)") from None
 
 
 def cmd_scenarios(_args) -> int:
@@ -77,33 +303,10 @@ def cmd_config_show(args) -> int:
     return 0
 
 
-def _run(sc: dict, args, *, plant: str) -> dict:
-    if plant == "rust":
-        from uvs.control import run_rust
-
-        _, metrics = run_rust(sc, args.duration)
-    else:
-        from uvs.lab import run_pybullet
-
-        metrics = run_pybullet(
-            sc,
-            duration=args.duration,
-            viewer=getattr(args, "viewer", None),
-            serve=getattr(args, "serve", False),
-            save=getattr(args, "save", None),
-            progress=not getattr(args, "quiet", False),
-        )
-    metrics = {"scenario": sc["name"], "plant": plant, **metrics}
-    return metrics
-
-
 def cmd_run(args) -> int:
     sc = _scenario(args)
-    metrics = _run(sc, args, plant=args.plant)
-    if args.plant == "rust" or args.quiet:  # the lab prints its own summary with its progress
-        print(f"{sc['name']} on the {args.plant} plant:")
-        _print_metrics(metrics)
-    _write_metrics(metrics, args.metrics)
+    _check_run_args(args, args.plant)
+    _run(sc, args, plant=args.plant)
     return 0
 
 
@@ -113,19 +316,35 @@ def cmd_demo(args) -> int:
         args.duration = DEMO_DURATION_S
     if args.save is None and args.viewer is None and not args.serve:
         args.save = "uvs-demo.rrd"
-    metrics = _run(sc, args, plant="pybullet")
-    if args.quiet:  # otherwise the lab has printed its summary and the recording's path
-        print(f"uvs demo: {sc['name']} in PyBullet ({args.duration:g} s of simulated time)")
-        _print_metrics(metrics)
-        if metrics.get("recording"):
-            rec = metrics["recording"]
-            print(f"recording: {rec}  (open it with: rerun {rec})")
-    _write_metrics(metrics, args.metrics)
+    _check_run_args(args, "pybullet")
+    _run(sc, args, plant="pybullet")
     return 0
+
+
+def cmd_plot(args) -> int:
+    from uvs.plot import plot_file
+
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out: {args.out!r} exists and is not a directory")
+    if not out.parent.is_dir():
+        raise ValueError(f"--out: directory {str(out.parent)!r} does not exist")
+    if not Path(args.logs).is_file():
+        raise ValueError(f"logs: no such file {args.logs!r}")
+    for p in plot_file(args.logs, out):
+        print(p)
+    return 0
+
+
+def _version() -> str:
+    from uvs import __version__
+
+    return f"uvs {__version__}"
 
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="uvs", description="Uncalibrated visual servoing.")
+    p.add_argument("--version", action="version", version=_version())
     sub = p.add_subparsers(dest="command", required=True)
 
     s = sub.add_parser("scenarios", help="list the built-in scenarios")
@@ -139,12 +358,18 @@ def build_parser() -> argparse.ArgumentParser:
     show.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE")
     show.set_defaults(func=cmd_config_show)
 
-    def viewer_args(q):
+    def run_args(q):
         q.add_argument("--save", metavar="PATH.rrd", help="record to a Rerun file")
-        q.add_argument("--viewer", choices=["spawn"], help="open a live Rerun viewer")
-        q.add_argument("--serve", action="store_true", help="serve the web viewer on 127.0.0.1")
-        q.add_argument("--metrics", metavar="PATH", help="write the JSON summary here")
-        q.add_argument("--quiet", action="store_true", help="no progress line")
+        q.add_argument("--viewer", choices=["spawn"], help="open a live Rerun viewer (PyBullet)")
+        q.add_argument(
+            "--serve", action="store_true", help="serve the web viewer on 127.0.0.1 (PyBullet)"
+        )
+        q.add_argument("--grpc-port", type=int, help="--serve: gRPC port (default 9876; 0: free)")
+        q.add_argument("--web-port", type=int, help="--serve: web port (default 9090; 0: free)")
+        q.add_argument("--metrics", metavar="PATH", help="write the metrics as JSON here")
+        q.add_argument("--logs", metavar="PATH.parquet", help="write every logged channel here")
+        q.add_argument("--json", action="store_true", help="print the metrics as JSON on stdout")
+        q.add_argument("--quiet", action="store_true", help="no progress line on stderr")
 
     r = sub.add_parser("run", help="run a scenario")
     r.add_argument("name", nargs="?")
@@ -152,24 +377,45 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--plant", choices=["pybullet", "rust"], default="pybullet")
     r.add_argument("--duration", type=float, help="simulated seconds (default: the scenario's)")
     r.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE", help="override")
-    viewer_args(r)
+    run_args(r)
     r.set_defaults(func=cmd_run)
 
     d = sub.add_parser("demo", help="the default experiment in PyBullet, recorded for Rerun")
     d.add_argument("--duration", type=float, help=f"simulated seconds (default {DEMO_DURATION_S})")
-    viewer_args(d)
+    run_args(d)
     d.set_defaults(func=cmd_demo)
+
+    pl = sub.add_parser("plot", help="figures of a run (PNG) from its --logs file")
+    pl.add_argument("logs", metavar="RUN.parquet")
+    pl.add_argument("--out", required=True, metavar="DIR", help="directory for the PNG files")
+    pl.set_defaults(func=cmd_plot)
     return p
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
     try:
+        args = build_parser().parse_args(argv)
         return args.func(args)
-    except ValueError as exc:
+    except _Interrupted:
+        return EXIT_INTERRUPTED
+    except KeyboardInterrupt:
+        print("uvs: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except (ValueError, OSError, RuntimeError) as exc:
         print(f"uvs: error: {exc}", file=sys.stderr)
         return 2
 
 
+def entry() -> None:
+    """Console entry point: on Ctrl-C exit at once with 130, without waiting for a Rust run
+    still going on its worker thread (nor printing a traceback)."""
+    code = main()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    if code == EXIT_INTERRUPTED:
+        os._exit(code)
+    sys.exit(code)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    entry()

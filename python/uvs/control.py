@@ -103,8 +103,12 @@ def run_rust(scenario: str | Path | Mapping, duration: float | None = None):
     """Runs a scenario on the Rust plant (true Gen3 dynamics, ideal camera with rate, latency
     and noise). Returns ``(logs, metrics)``: logs maps channel names (t, q, dq, tau, features,
     desired, error_px, area_error, estimates, estimate_error, lyapunov, vision_ok, corners,
-    observer_error) to arrays with one row per logged step."""
+    observer_error) to arrays with one row per logged step.
+
+    ``duration`` (default: the scenario's ``duration_s``) must cover at least one control period
+    and at most ``uvs.scenarios.MAX_STEPS`` of them (``ValueError`` naming it otherwise)."""
     sc = scenarios.load(scenario)
+    scenarios.run_steps(sc, duration)
     return _core.sim_run(json.dumps(sc), _urdf_text(sc), duration)
 
 

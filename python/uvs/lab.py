@@ -170,7 +170,9 @@ class LabRun:
     """One closed-loop run in the PyBullet lab (`run_pybullet` builds, runs and closes it).
 
     Attributes after `run`: ``metrics`` (dict), ``events`` (list of (t, text)), ``logs`` (dict of
-    arrays at the log rate: t, q, dq, tau, error_px, area_error, features, desired, vision_ok).
+    arrays at the log rate, the channels and shapes of `uvs.run_rust`'s logs, see `uvs.results`).
+    Ctrl-C (SIGINT) during `run` ends the loop at the current step: the metrics then
+    cover the steps run (``interrupted`` True, ``steps`` the steps done).
     """
 
     def __init__(
@@ -286,6 +288,7 @@ class LabRun:
         else:
             self._t_render = None
         self._est0: np.ndarray | None = None
+        self._est_names: list[str] | None = None
         self.metrics: dict[str, Any] = {}
         self.events: list[tuple[float, str]] = []
         self.logs: dict[str, np.ndarray] = {}
@@ -319,18 +322,7 @@ class LabRun:
         kind = self.kind
         steps = self.steps
         last_from = int(steps * (1.0 - LAST_FRACTION))
-        n_log = steps // self.log_every + 1
-        logs = {
-            "t": np.zeros(n_log),
-            "q": np.zeros((n_log, 4)),
-            "dq": np.zeros((n_log, 4)),
-            "tau": np.zeros((n_log, 4)),
-            "error_px": np.zeros(n_log),
-            "area_error": np.zeros(n_log),
-            "vision_ok": np.zeros(n_log),
-            "corners": np.zeros((n_log, 4, 2)),
-        }
-        li = 0
+        rec = _LogRows()  # rows appended as logged (no pre-allocation)
         sq_sum, n_last, max_last, area_last = 0.0, 0, 0.0, 0.0
         max_tau, within, saturated = 0.0, True, 0
         t_phys = t_ctl = t_cam = t_log = t_truth = 0.0
@@ -349,7 +341,11 @@ class LabRun:
         t0 = time.perf_counter()
         pending = cam.update()
         t_cam += time.perf_counter() - t0
+        steps_done = 0
+        stop = self._stop = _StopOnSigint()  # Ctrl-C ends the loop at the next step
         for step in range(steps):
+            if stop.requested:
+                break
             t = w.t
             # occluder in front of the lens during the requested intervals
             if self._occluder is not None:
@@ -407,16 +403,8 @@ class LabRun:
                     n_last += 1
                     max_last = max(max_last, err)
                     area_last = max(area_last, area_err)
-                if is_log and li < n_log:
-                    logs["t"][li] = t
-                    logs["q"][li] = q
-                    logs["dq"][li] = dq
-                    logs["tau"][li] = tau
-                    logs["error_px"][li] = err
-                    logs["area_error"][li] = area_err
-                    logs["vision_ok"][li] = float(bool(st.get("vision_ok", frame is not None)))
-                    logs["corners"][li] = px
-                    li += 1
+                if is_log:
+                    rec.append(self, t, q, dq, tau, st, centre, area, px, err, area_err, frame)
                     desired_px = des_pts
                     if dashboard is not None:
                         t0 = time.perf_counter()
@@ -449,6 +437,7 @@ class LabRun:
             t0 = time.perf_counter()
             w.step(tau)
             t_phys += time.perf_counter() - t0
+            steps_done = step + 1
             if step + 1 < steps:  # (no frame after the last step: nobody would use it)
                 t0 = time.perf_counter()
                 pending = cam.update()
@@ -459,12 +448,15 @@ class LabRun:
                     last_print = now
                     _progress(self.name, w.t, self.duration, now - wall0)
         wall = time.perf_counter() - wall0
+        interrupted = stop.close()
+        if interrupted:
+            self._event(w.t, "interrupted (Ctrl-C)", dashboard)
         if progress:
             _progress(self.name, w.t, self.duration, wall)
             sys.stderr.write("\n")
         for tc, text in cam.events:
             self.events.append((tc, text))
-        self.logs = {k: v[:li] for k, v in logs.items()}
+        self.logs = rec.arrays(self.points)
         render_s = self._t_render.seconds if self._t_render is not None else float("nan")
         detect_s = (
             self.cam.detector.detect.seconds
@@ -476,19 +468,21 @@ class LabRun:
             "plant": "pybullet",
             "controller": kind,
             "duration_s": self.duration,
-            "rms_px_last": math.sqrt(sq_sum / n_last) if n_last else 0.0,
-            "max_px_last": max_last,
-            "area_err_rel_last": area_last if kind == "leite" else None,
+            # None when the run was interrupted before its last 20 %
+            "rms_px_last": math.sqrt(sq_sum / n_last) if n_last else None,
+            "max_px_last": max_last if n_last else None,
+            "area_err_rel_last": area_last if kind == "leite" and n_last else None,
             "max_abs_torque": max_tau,
             "torque_within_limits": within,
             "saturated_steps": saturated,
-            "steps": steps,
+            "steps": steps_done,
+            "interrupted": interrupted,
             "frames": cam.frames_captured,
             "frames_delivered": frames_delivered,
             "frames_lost": cam.frames_lost,
             "marker_events": [[tc, text] for tc, text in cam.events],
             "wall_s": wall,
-            "realtime_factor": self.duration / wall if wall > 0 else math.inf,
+            "realtime_factor": steps_done * self.dt / wall if wall > 0 else math.inf,
             "cost_s": {
                 "physics": t_phys,
                 "render": render_s,
@@ -515,6 +509,7 @@ class LabRun:
             "image_error/norm": err,
             "torque": tau,
         }
+        names: dict[str, list[str]] = {"torque": list(self.active)}
         if des_pts.shape[0] == 1:
             e = centre - des_pts[0]
             vals["image_error/u"] = float(e[0])
@@ -528,21 +523,111 @@ class LabRun:
                 self._est0 = np.where(np.abs(est) > 1e-12, est, np.nan)
             norm = est / self._est0  # 1 at the start: the drift of each estimate
             vals["estimates/normalised"] = np.nan_to_num(norm, nan=1.0)
+            if self._est_names is None:
+                self._est_names = _estimate_names(self.kind, est.size)
+            names["estimates/normalised"] = self._est_names
         for key, group in _STATE_SCALARS:
             if key in st and st[key] is not None:
                 v = np.asarray(st[key], dtype=np.float64)
                 if v.size and np.all(np.isfinite(v)):
                     vals[f"{group}/{key}"] = v if v.ndim else float(v)
+                    if key == "observer_error" and v.size == 2:
+                        names[f"{group}/{key}"] = ["u", "v"]
         if "vision_ok" in st:
             vals["vision/ok"] = float(bool(st["vision_ok"]))
-        dash.log_scalars(t, vals)
+        dash.log_scalars(t, vals, names)
 
     def close(self) -> None:
+        if getattr(self, "_stop", None) is not None:
+            self._stop.close()  # (a run that raised) give SIGINT its previous handler back
         if self.cam is not None:
             self.cam.close()
             self.cam = None
         if getattr(self, "world", None) is not None:
             self.world.close()
+
+
+def _estimate_names(kind: str, n: int) -> list[str]:
+    """Legend names of the camera estimates (those of the log's columns, `uvs.results`)."""
+    from uvs.results import channel_columns
+
+    return [c.split(".", 1)[1] for c in channel_columns("estimates", (1, n), kind)]
+
+
+class _StopOnSigint:
+    """While alive (in the main thread), the first SIGINT only sets ``requested``: the loop stops
+    at its next step and the run ends normally (metrics of the steps run, recording closed). A
+    second SIGINT raises KeyboardInterrupt as usual. `close` restores the previous handler."""
+
+    def __init__(self) -> None:
+        import signal
+        import threading
+
+        self.requested = False
+        self._prev = None
+        if threading.current_thread() is threading.main_thread():
+            self._prev = signal.signal(signal.SIGINT, self._handle)
+
+    def _handle(self, signum, frame) -> None:
+        if self.requested:
+            raise KeyboardInterrupt
+        self.requested = True
+
+    def close(self) -> bool:
+        import signal
+
+        if self._prev is not None:
+            signal.signal(signal.SIGINT, self._prev)
+            self._prev = None
+        return self.requested
+
+
+class _LogRows:
+    """The run's log, one row per logged step, in the channels (and shapes) of `run_rust`'s."""
+
+    def __init__(self) -> None:
+        self.rows: dict[str, list] = {k: [] for k in _LOG_CHANNELS}
+
+    def append(self, run, t, q, dq, tau, st, centre, area, px, err, area_err, frame) -> None:
+        r = self.rows
+        r["t"].append(t)
+        r["q"].append(np.array(q, dtype=np.float64))
+        r["dq"].append(np.array(dq, dtype=np.float64))
+        r["tau"].append(np.array(tau, dtype=np.float64))
+        if run.kind == "leite":
+            r["features"].append([centre[0], centre[1], area])
+        elif run.points == 1:
+            r["features"].append([centre[0], centre[1]])
+        else:
+            r["features"].append(np.asarray(px, dtype=np.float64).reshape(-1))
+        r["desired"].append(np.asarray(st["desired"], dtype=np.float64).reshape(-1))
+        r["error_px"].append(err)
+        r["area_error"].append(area_err)
+        est = st.get("estimates")
+        r["estimates"].append(np.zeros(0) if est is None else np.asarray(est, np.float64))
+        r["estimate_error"].append(float(st.get("estimate_error") or 0.0))
+        r["lyapunov"].append(float(st.get("lyapunov") or 0.0))
+        r["vision_ok"].append(float(bool(st.get("vision_ok", frame is not None))))
+        r["corners"].append(np.asarray(px, dtype=np.float64).reshape(8))
+        eo = st.get("observer_error")
+        r["observer_error"].append(np.zeros(2) if eo is None else np.asarray(eo, np.float64))
+
+    def arrays(self, points: int) -> dict[str, np.ndarray]:
+        out = {}
+        for k, v in self.rows.items():
+            if v:
+                out[k] = np.asarray(v, dtype=np.float64)
+            else:  # no row logged: empty arrays of the right width
+                w = {"q": 4, "dq": 4, "tau": 4, "corners": 8, "observer_error": 2}.get(k)
+                out[k] = np.zeros((0, w)) if w else np.zeros(0)
+        return out
+
+
+#: Channels of the run log (those of `uvs.run_rust`, same order and shapes).
+_LOG_CHANNELS = (
+    "t", "q", "dq", "tau", "features", "desired", "error_px", "area_error", "estimates",
+    "estimate_error", "lyapunov", "vision_ok", "corners", "observer_error",
+)  # fmt: skip
 
 
 #: Controller state entries logged as time series: (key in ScenarioController.state, plot group).
@@ -577,7 +662,7 @@ def _progress(name: str, t: float, total: float, wall: float) -> None:
 _TRAIL = 300
 
 
-def _make_dashboard(viewer, serve: bool, save):
+def _make_dashboard(viewer, serve: bool, save, grpc_port=None, web_port=None):
     from uvs.viz import Dashboard
 
     if viewer not in (None, "spawn"):
@@ -585,7 +670,8 @@ def _make_dashboard(viewer, serve: bool, save):
     if viewer == "spawn":
         return Dashboard("spawn", save if save is not None else "uvs.rrd", trail=_TRAIL)
     if serve:
-        return Dashboard("serve", trail=_TRAIL)
+        ports = {"grpc_port": grpc_port, "web_port": web_port}
+        return Dashboard("serve", trail=_TRAIL, **{k: v for k, v in ports.items() if v is not None})
     if save is not None:
         return Dashboard("save", save, trail=_TRAIL)
     return None
@@ -605,7 +691,11 @@ def run_pybullet(
     log_image_hz: float = 30.0,
     controller=None,
     vision: str = "render",
-) -> dict[str, Any]:
+    with_logs: bool = False,
+    summary: bool | None = None,
+    grpc_port: int | None = None,
+    web_port: int | None = None,
+) -> dict[str, Any] | tuple[dict[str, np.ndarray], dict[str, Any]]:
     """Run ``scenario`` (a dict from ``uvs.scenarios.load``, or a built-in name / TOML path) in
     closed loop in the PyBullet lab.
 
@@ -617,13 +707,19 @@ def run_pybullet(
         ``"spawn"``: stream to a native Rerun viewer (without a display: records to ``save``,
         default ``uvs.rrd``, and says so).
     serve:
-        Serve the Rerun web viewer on 127.0.0.1 (the URL is printed); from an interactive
-        terminal the viewer stays up after the run until Ctrl-C.
+        Serve the Rerun web viewer on 127.0.0.1 (the URL is printed to stderr); from an
+        interactive terminal the viewer stays up after the run until Ctrl-C. ``grpc_port`` and
+        ``web_port`` choose its ports (default 9876 and 9090; 0: free ones); a port already in use
+        is refused with ``OSError``.
     save:
         Record to this .rrd file.
     progress:
-        Print a progress line to stderr while running and a summary (with the real-time factor)
-        at the end.
+        Print a progress line to stderr while running.
+    summary:
+        Print a summary (with the real-time factor) to stderr at the end (default: ``progress``).
+    with_logs:
+        Return ``(logs, metrics)`` like `uvs.run_rust` (logs: channel -> array, one row per logged
+        step; see `uvs.results`) instead of the metrics alone.
     seed:
         Seed of the camera's pixel noise (default: the scenario's ``seed``).
     metrics_path:
@@ -645,12 +741,18 @@ def run_pybullet(
     Returns the metrics dict: ``rms_px_last``, ``max_px_last`` (image error of the true marker
     projection against the desired trajectory over the last 20 % of the run, px),
     ``area_err_rel_last`` (Leite), ``max_abs_torque``, ``torque_within_limits``, ``steps``,
-    ``frames``, ``frames_lost``, ``wall_s``, ``realtime_factor``, ``cost_s`` (wall-time split).
+    ``frames``, ``frames_lost``, ``wall_s``, ``realtime_factor``, ``cost_s`` (wall-time split),
+    ``interrupted`` (True when Ctrl-C ended the run early: the metrics cover the steps run, the
+    recording is complete).
     """
     if isinstance(scenario, str | Path):
         import uvs
 
         scenario = uvs.scenarios.load(scenario)
+    from uvs.scenarios import run_steps
+
+    if isinstance(scenario, Mapping):
+        run_steps(scenario, duration)  # bounded before anything is built
     run = LabRun(
         scenario,
         duration=duration,
@@ -661,11 +763,16 @@ def run_pybullet(
     )
     dash = None
     try:
-        dash = _make_dashboard(viewer, serve, save)
-        if dash is not None and dash.url is not None and progress:
+        dash = _make_dashboard(viewer, serve, save, grpc_port, web_port)
+        if dash is not None and dash.url is not None:
             print(f"Rerun web viewer: {dash.web_url}", file=sys.stderr)
         m = run.run(dashboard=dash, progress=progress, log_image_hz=log_image_hz)
-        if dash is not None and dash.url is not None and sys.stdin.isatty():
+        if (
+            dash is not None
+            and dash.url is not None
+            and sys.stdin.isatty()
+            and not m["interrupted"]
+        ):
             _keep_serving(dash)
     finally:
         if dash is not None:
@@ -673,12 +780,12 @@ def run_pybullet(
         run.close()
     if dash is not None and dash.path is not None:
         m["recording"] = str(dash.path)
-    if progress:
+    if progress if summary is None else summary:
         _summary(m)
     if metrics_path is not None:
         Path(metrics_path).parent.mkdir(parents=True, exist_ok=True)
         Path(metrics_path).write_text(json.dumps(m, indent=2) + "\n")
-    return m
+    return (run.logs, m) if with_logs else m
 
 
 def _keep_serving(dash) -> None:
@@ -699,8 +806,14 @@ def _summary(m: Mapping[str, Any]) -> None:
     lines = [
         f"{m['scenario']} ({m['controller']}, PyBullet): {m['duration_s']:.1f} s sim in "
         f"{m['wall_s']:.1f} s wall, real-time factor {m['realtime_factor']:.2f}",
-        f"  image error, last 20 %: rms {m['rms_px_last']:.3f} px, max {m['max_px_last']:.3f} px",
     ]
+    if m["rms_px_last"] is None:
+        lines.append("  interrupted before the last 20 % of the run: no tracking metrics")
+    else:
+        lines.append(
+            f"  image error, last 20 %: rms {m['rms_px_last']:.3f} px, "
+            f"max {m['max_px_last']:.3f} px"
+        )
     if m.get("area_err_rel_last") is not None:
         lines.append(f"  area error, last 20 %: max {100 * m['area_err_rel_last']:.2f} %")
     lines.append(

@@ -17,8 +17,6 @@ from __future__ import annotations
 
 import hashlib
 import math
-import shutil
-import tempfile
 from collections.abc import Mapping
 from pathlib import Path
 
@@ -78,7 +76,9 @@ def urdf_to_seed(q) -> np.ndarray:
 
 
 def _cache_dir() -> Path:
-    return Path(tempfile.gettempdir()) / "uvs-urdf"
+    from uvs._cache import cache_dir
+
+    return cache_dir("urdf")
 
 
 def gen3_urdf(variant: str = "kinova", *, locked: Mapping[str, float] | None = None) -> str:
@@ -86,8 +86,10 @@ def gen3_urdf(variant: str = "kinova", *, locked: Mapping[str, float] | None = N
 
     With ``locked`` (joint name -> URDF angle in rad), writes a derived URDF in which those joints
     are fixed joints with the rotation baked into their origin, next to a copy of the plate mesh
-    (so relative mesh paths resolve), in a cache directory under the system temporary directory,
-    and returns its path. The derived file is rewritten atomically only if missing.
+    (so relative mesh paths resolve), in the per-user cache (``uvs._cache``: ``~/.cache/uvs`` or
+    ``$UVS_CACHE_DIR``), and returns its path. The folder is named after the SHA-256 of the text;
+    files found there are used only if their content is exactly what would be written (else they
+    are rewritten atomically; symlinks are replaced, never followed).
     """
     # imported here so that `python -m uvs.robots.generate` runs without a runpy warning
     from uvs.robots.generate import DATA_DIR, MESH_NAME, VARIANTS, urdf_text
@@ -109,19 +111,13 @@ def gen3_urdf(variant: str = "kinova", *, locked: Mapping[str, float] | None = N
         if not math.isfinite(v):
             raise ValueError(f"locked: angle of {name} is not finite")
         values[name] = v
+    from uvs._cache import _private_dir, cached_file
+
     text = urdf_text(variant, values)
-    digest = hashlib.sha256(text.encode()).hexdigest()[:16]
-    folder = _cache_dir() / f"gen3_{variant}_{digest}"
-    path = folder / VARIANTS[variant]
-    if not path.exists() or path.read_text() != text:
-        folder.mkdir(parents=True, exist_ok=True)
-        mesh = folder / MESH_NAME
-        if not mesh.exists():
-            shutil.copyfile(DATA_DIR / MESH_NAME, mesh)
-        tmp = folder / f".{path.name}.{digest}.tmp"
-        tmp.write_text(text)
-        tmp.replace(path)
-    return str(path)
+    digest = hashlib.sha256(text.encode()).hexdigest()
+    folder = _private_dir(_cache_dir() / f"gen3_{variant}_{digest[:32]}")
+    cached_file(folder, MESH_NAME, (DATA_DIR / MESH_NAME).read_bytes())
+    return str(cached_file(folder, VARIANTS[variant], text.encode()))
 
 
 def gen3_robot(variant: str = "kinova", *, reduced: bool = False):

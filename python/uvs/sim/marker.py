@@ -12,8 +12,6 @@ image (`TEXTURE_FLIP_ROWS`), never by reordering detected corners.
 from __future__ import annotations
 
 import hashlib
-import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -97,9 +95,9 @@ def plate_image(
 
 
 def _cache_dir() -> Path:
-    d = Path(os.environ.get("UVS_CACHE_DIR", Path(tempfile.gettempdir()) / "uvs-cache"))
-    d.mkdir(parents=True, exist_ok=True)
-    return d
+    from uvs._cache import cache_dir
+
+    return cache_dir("textures")
 
 
 def marker_texture_png(
@@ -111,23 +109,30 @@ def marker_texture_png(
     marker_px: int = 600,
     cache_dir: str | Path | None = None,
 ) -> Path:
-    """Write the plate texture PNG (RGB, oriented for PyBullet) to a cache dir; return its path."""
+    """Write the plate texture PNG (RGB, oriented for PyBullet) to a cache dir; return its path.
+
+    Default directory: the per-user cache (``uvs._cache``). The file is named after the SHA-256
+    of its PNG bytes and reused only if it still holds exactly those bytes (a planted or stale
+    file is replaced atomically; a symlink is replaced, never followed)."""
     img = plate_image(
         marker_id, dictionary, marker_size=marker_size, plate_size=plate_size, marker_px=marker_px
     )
     if TEXTURE_FLIP_ROWS:
         img = img[::-1, :]
+    from uvs._cache import cached_file
+
     rgb = np.ascontiguousarray(np.repeat(img[:, :, None], 3, axis=2))
-    key = hashlib.sha1(rgb.tobytes()).hexdigest()[:16]
-    d = Path(cache_dir) if cache_dir is not None else _cache_dir()
-    d.mkdir(parents=True, exist_ok=True)
-    path = d / f"aruco_{dictionary}_{marker_id}_{key}.png"
-    if not path.exists():
-        tmp = path.with_suffix(f".{os.getpid()}.tmp.png")
-        if not cv2.imwrite(str(tmp), rgb):
-            raise OSError(f"could not write {tmp}")
-        os.replace(tmp, path)
-    return path
+    ok, buf = cv2.imencode(".png", rgb)
+    if not ok:
+        raise OSError("could not encode the marker texture as PNG")
+    data = buf.tobytes()
+    key = hashlib.sha256(data).hexdigest()[:32]
+    if cache_dir is not None:
+        d = Path(cache_dir)
+        d.mkdir(parents=True, exist_ok=True)
+    else:
+        d = _cache_dir()
+    return cached_file(d, f"aruco_{dictionary}_{marker_id}_{key}.png", data)
 
 
 def plate_marker_corners(marker_size: float = MARKER_SIZE, face_z: float = 0.0) -> np.ndarray:

@@ -4,14 +4,17 @@ Layout: left column, the camera image (rendered frame, detected corners and cent
 features, actual and desired feature trails) above the 3-D scene (the Gen3 from its URDF moved by
 the joint transforms, PyBullet's link frames, the camera frustum with the image in it); right
 column, time series: image errors, area/depth error, observer error, normalised parameter
-estimates, joint torques and the Lyapunov function. Sim time (timeline ``sim``) is the x axis.
+estimates, joint torques, the Lyapunov function and the vision status (1 while the marker is
+seen), above the event log (marker lost / found, occlusions, controller errors, interruptions).
+Series are named (u / v, joint names, parameter names). The 3-D view opens on the whole arm and
+the camera. Sim time (timeline ``sim``) is the x axis.
 """
 
 from __future__ import annotations
 
 import rerun.blueprint as rrb
 
-__all__ = ["TIMELINE", "PATHS", "PLOT_GROUPS", "make_blueprint"]
+__all__ = ["TIMELINE", "PATHS", "PLOT_GROUPS", "EYE_POSITION", "EYE_TARGET", "make_blueprint"]
 
 #: The timeline every temporal datum is logged on: simulated time, in seconds.
 TIMELINE = "sim"
@@ -45,7 +48,13 @@ PLOT_GROUPS = (
     ("Parameter estimates (normalised)", "estimates"),
     ("Joint torques (N·m)", "torque"),
     ("Lyapunov function V", "lyapunov"),
+    ("Vision (1 = marker seen)", "vision"),
 )
+
+#: Where the 3-D view's eye starts (world frame, m): the Gen3 (base at the origin, about 1.2 m
+#: tall when stretched) and the scenarios' camera, seen from the side and above.
+EYE_POSITION = (2.6, -2.4, 1.9)
+EYE_TARGET = (0.35, 0.0, 0.45)
 
 
 def make_blueprint(robot_name: str = "gen3_kinova") -> rrb.Blueprint:
@@ -61,10 +70,17 @@ def make_blueprint(robot_name: str = "gen3_kinova") -> rrb.Blueprint:
             name="Scene",
             origin="/",
             contents=["+ /world/**", f"- /{PATHS['robot']}/{robot_name}/collision_geometries/**"],
+            eye_controls=rrb.EyeControls3D(
+                position=EYE_POSITION, look_target=EYE_TARGET, eye_up=(0.0, 0.0, 1.0)
+            ),
         ),
         row_shares=[1, 1],
     )
-    right = rrb.Grid(*plots, grid_columns=2)
+    right = rrb.Vertical(
+        rrb.Grid(*plots, grid_columns=2),
+        rrb.TextLogView(name="Events", origin=PATHS["events"]),
+        row_shares=[5, 1],
+    )
     return rrb.Blueprint(
         rrb.Horizontal(left, right, column_shares=[2, 3]),
         rrb.TimePanel(state="collapsed"),
