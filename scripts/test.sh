@@ -8,8 +8,15 @@ PY=${PYTHON:-python3}
 echo "== cargo test --workspace"
 cargo test --workspace --locked
 
-echo "== pip install .[test]"
-"$PY" -m pip install --quiet --disable-pip-version-check ".[test]"
+echo "== maturin build --release, then pip install the wheel [test] (the README's wheel route)"
+pipq=("$PY" -m pip install --quiet --disable-pip-version-check)
+"${pipq[@]}" "maturin>=1.9.4,<2"
+wheels=$(mktemp -d)
+"$PY" -m maturin build --release --locked --out "$wheels"
+whl=$(ls "$wheels"/uvs-*.whl)
+"${pipq[@]}" --force-reinstall --no-deps "$whl"
+"${pipq[@]}" "$whl[test]"
+rm -rf "$wheels"
 
 echo "== README quick start (smoke): uvs demo, examples/first_run.py"
 tmp=$(mktemp -d)

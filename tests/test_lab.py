@@ -155,12 +155,20 @@ def test_recording_verifies_and_holds_the_dashboard(leite_run):
     assert len(norm) == int(LEITE_S * 100)
     assert norm[-int(0.2 * len(norm)) :].max() <= m["max_px_last"] + 1e-9
     assert norm.max() > 3.0  # the transient is in the recording
-    for p in ("image_error/u", "image_error/v", "area_error/relative", "torque/0", "torque/3"):
+    for p in ("image_error/u", "image_error/v", "area_error/relative", "torque", "vision/ok"):
         assert "Scalars:scalars" in data[f"/plots/{p}"], p
     assert "Scalars:scalars" in data["/plots/lyapunov/lyapunov"]
-    assert "Scalars:scalars" in data["/plots/observer_error/observer_error/0"]
-    est = [v[0] for v in data["/plots/estimates/normalised/0"]["Scalars:scalars"]]
-    assert est[0] == pytest.approx(1.0) and abs(est[-1] - 1.0) > 1e-3  # they adapt
+    # named series: u / v, joint names, parameter names
+    assert data["/plots/image_error/u"]["SeriesLines:names"] == [["u"]]
+    assert data["/plots/torque"]["SeriesLines:names"] == [list(GEN3_ACTIVE)]
+    assert data["/plots/observer_error/observer_error"]["SeriesLines:names"] == [["u", "v"]]
+    est_names = data["/plots/estimates/normalised"]["SeriesLines:names"][0]
+    assert est_names[0] == "a_perp_1" and est_names[-1] == "a_z_3"
+    est = np.array(data["/plots/estimates/normalised"]["Scalars:scalars"])
+    assert est.shape[1] == 9
+    assert est[0, 0] == pytest.approx(1.0) and abs(est[-1, 0] - 1.0) > 1e-3  # they adapt
+    # events panel: the run's start is in the event log
+    assert any("PyBullet plant" in t[0] for t in data["/events"]["TextLog:text"])
     # the robot: URDF, moving joint transforms at 30 Hz, PyBullet link frames, camera frustum
     assert any(p.startswith("/world/robot/gen3_kinova/visual_geometries/") for p in data)
     for j in GEN3_ACTIVE:

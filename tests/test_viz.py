@@ -99,7 +99,10 @@ def test_rrd_contents(session):
     # the error series
     u = [x[0] for x in data["/plots/image_error/u"]["Scalars:scalars"]]
     np.testing.assert_allclose(u, logged["scalars"])
-    assert "Scalars:scalars" in data["/plots/torque/3"]
+    # a vector is one entity with one named series per component, sent in columns
+    torque = data["/plots/torque"]
+    assert [len(row) for row in torque["Scalars:scalars"]] == [4] * 30
+    assert torque["SeriesLines:names"] == [["torque[0]", "torque[1]", "torque[2]", "torque[3]"]]
     assert "Scalars:scalars" in data["/plots/lyapunov/V"]
     # the robot: URDF geometry, static joint tree, moving joint transforms, PyBullet link frames
     assert any(p.startswith("/world/robot/gen3_kinova/visual_geometries/") for p in data)
@@ -121,6 +124,43 @@ def test_rrd_contents(session):
     # the camera frustum
     cam = data["/" + PATHS["camera"]]
     assert "Pinhole:image_from_camera" in cam and "Transform3D:mat3x3" in cam
+
+
+def test_series_are_batched_and_named(tmp_path):
+    """Time series go out in columns: one send_columns per entity per batch_rows rows, against
+    one rr.log per scalar before (issue 12: about 170x fewer messages)."""
+    path = tmp_path / "batched.rrd"
+    calls = {"log": 0, "send_columns": 0}
+    with Dashboard("save", path, batch_rows=100) as d:
+        log, send = d.rec.log, d.rec.send_columns
+
+        def count(name, fn):
+            def wrapper(*a, **k):
+                calls[name] += 1
+                return fn(*a, **k)
+
+            return wrapper
+
+        d.rec.log, d.rec.send_columns = count("log", log), count("send_columns", send)
+        names = {"torque": ["joint_1", "joint_2", "joint_4", "joint_6"]}
+        for k in range(1000):
+            d.log_scalars(k * 0.125, {"torque": np.arange(4.0) + k, "lyapunov/V": float(k)}, names)
+    # 2 static SeriesLines + 10 batches of 100 rows for each of the 2 entities
+    assert calls == {"log": 2, "send_columns": 20}
+    data, _ = _read(path)
+    t = data["/plots/torque"]
+    assert t["SeriesLines:names"] == [names["torque"]]
+    np.testing.assert_allclose(
+        np.array(t["Scalars:scalars"]), np.arange(4.0) + np.arange(1000)[:, None]
+    )
+    np.testing.assert_allclose([x.total_seconds() for x in t[TIMELINE]], np.arange(1000) * 0.125)
+    assert data["/plots/lyapunov/V"]["SeriesLines:names"] == [["V"]]
+    with Dashboard("save", tmp_path / "x.rrd") as d:
+        with pytest.raises(ValueError, match="names"):
+            d.log_scalars(0.0, {"torque": np.zeros(4)}, {"torque": ["a"]})
+        d.log_scalars(0.0, {"torque": np.zeros(4)})
+        with pytest.raises(ValueError, match="components"):
+            d.log_scalars(0.1, {"torque": np.zeros(3)})
 
 
 def test_not_found_frame_is_logged(tmp_path):
@@ -215,5 +255,14 @@ def test_blueprint_layout():
     series = {o for kind, o in views.values() if kind == "TimeSeriesView"}
     assert series == {
         f"plots/{g}"
-        for g in ("image_error", "area_error", "observer_error", "estimates", "torque", "lyapunov")
+        for g in (
+            "image_error",
+            "area_error",
+            "observer_error",
+            "estimates",
+            "torque",
+            "lyapunov",
+            "vision",
+        )
     }
+    assert views["Events"] == ("TextLogView", PATHS["events"])

@@ -1,8 +1,9 @@
 """The per-user cache of generated files (derived URDFs, marker textures).
 
 * Location: ``$UVS_CACHE_DIR`` if set, else ``$XDG_CACHE_HOME/uvs``, else ``~/.cache/uvs``; the
-  directory is created with mode 0700 and must be a real directory owned by the current user
-  (not a symlink), else `cache_dir` raises ``OSError``.
+  directory is created with mode 0700 and must be a directory owned by the current user that
+  nobody else can write to, else `cache_dir` raises ``OSError``. Inside it nothing is followed:
+  a symlink (or a file) where a cache subdirectory belongs is removed and a real directory made.
 * Content addressed: a file's name carries the SHA-256 of its content, and a file found there is
   used only if its content still hashes to that name; anything else (a planted file, a symlink,
   a truncated write) is replaced.
@@ -26,21 +27,31 @@ def digest(data: bytes) -> str:
     return hashlib.sha256(data).hexdigest()
 
 
-def _check_private_dir(d: Path) -> None:
-    st = os.lstat(d)
-    if stat.S_ISLNK(st.st_mode) or not stat.S_ISDIR(st.st_mode):
-        raise OSError(f"uvs cache: {d} is not a directory (a symlink or a file is refused)")
+def _check_root(d: Path) -> None:
+    st = os.stat(d)  # the root may be a symlink the user made (e.g. to another disk)
+    if not stat.S_ISDIR(st.st_mode):
+        raise OSError(f"uvs cache: {d} is not a directory")
     if hasattr(os, "getuid") and st.st_uid != os.getuid():
         raise OSError(f"uvs cache: {d} belongs to another user")
+    if st.st_mode & (stat.S_IWGRP | stat.S_IWOTH):
+        raise OSError(f"uvs cache: {d} is writable by other users (chmod 700 it)")
 
 
 def _private_dir(d: Path) -> Path:
-    try:
-        os.mkdir(d, 0o700)
-    except FileExistsError:
-        pass
-    _check_private_dir(d)
-    return d
+    """The real directory ``d`` inside the cache: anything else found there (a symlink, a file)
+    is removed first, never followed."""
+    for _ in range(3):
+        try:
+            os.mkdir(d, 0o700)
+        except FileExistsError:
+            pass
+        st = os.lstat(d)
+        if stat.S_ISDIR(st.st_mode) and not stat.S_ISLNK(st.st_mode):
+            if hasattr(os, "getuid") and st.st_uid != os.getuid():
+                raise OSError(f"uvs cache: {d} belongs to another user")
+            return d
+        os.unlink(d)  # a planted symlink or file: removed (the link, not its target)
+    raise OSError(f"uvs cache: cannot make the directory {d}")
 
 
 def cache_dir(sub: str | None = None) -> Path:
@@ -54,7 +65,12 @@ def cache_dir(sub: str | None = None) -> Path:
         base = Path(xdg) if xdg and os.path.isabs(xdg) else Path.home() / ".cache"
         base.mkdir(parents=True, exist_ok=True)
         root = base / "uvs"
-    d = _private_dir(root)
+    try:
+        os.mkdir(root, 0o700)
+    except FileExistsError:
+        pass
+    _check_root(root)
+    d = root
     if sub:
         if "/" in sub or sub in (".", ".."):
             raise ValueError(f"sub: not a plain directory name: {sub!r}")

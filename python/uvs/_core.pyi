@@ -54,6 +54,7 @@ class RobotModel:
         base_link: str | None = None,
         active_joints: list[str] | None = None,
         locked: list[tuple[str, float]] | None = None,
+        check_inertia: bool = True,
     ) -> RobotModel: ...
     @staticmethod
     def from_urdf_file(
@@ -62,6 +63,7 @@ class RobotModel:
         base_link: str | None = None,
         active_joints: list[str] | None = None,
         locked: list[tuple[str, float]] | None = None,
+        check_inertia: bool = True,
     ) -> RobotModel: ...
     @property
     def dof(self) -> int: ...

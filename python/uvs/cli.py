@@ -187,22 +187,18 @@ def _run_rust(sc: dict, args) -> tuple[dict, dict]:
     return logs, dict(metrics)
 
 
-def _record_rust(path: str, sc: dict, logs: dict | None, interrupted: bool) -> str:
-    """A Rerun recording of a Rust-plant run from its logs: the time series of the dashboard,
-    the arm moved by its joint angles and the events; with ``logs=None`` (interrupted before the
-    run returned) the static scene and the event only, still a complete .rrd."""
-    from uvs.robots import GEN3_ACTIVE, GEN3_LOCKED, gen3_urdf
+def _rust_recording(path: str, sc: dict):
+    """The Rerun recording of a Rust-plant run, opened before the run (so that Ctrl-C only has to
+    close it): the static scene now, the logs (`Dashboard.log_logs`: the dashboard's time series
+    and the moving arm) when the run returns."""
+    from uvs.robots import GEN3_LOCKED, gen3_urdf
     from uvs.viz import Dashboard
 
-    with Dashboard("save", path) as dash:
-        dash.log_robot_model(gen3_urdf(sc["robot"]["variant"], locked=GEN3_LOCKED))
-        dash.log_event(0.0, f"{sc['name']}: {sc['controller']['kind']} controller, Rust plant")
-        if logs is not None:
-            dash.log_logs(logs, kind=sc["controller"]["kind"], joints=GEN3_ACTIVE)
-        if interrupted:
-            t_end = float(logs["t"][-1]) if logs is not None and len(logs["t"]) else 0.0
-            dash.log_event(t_end, "interrupted (Ctrl-C)", level="WARN")
-    return path
+    dash = Dashboard("save", path)
+    dash.log_robot_model(gen3_urdf(sc["robot"]["variant"], locked=GEN3_LOCKED))
+    dash.log_event(0.0, f"{sc['name']}: {sc['controller']['kind']} controller, Rust plant")
+    dash.flush()
+    return dash
 
 
 def _run(sc: dict, args, *, plant: str) -> dict:
@@ -213,18 +209,26 @@ def _run(sc: dict, args, *, plant: str) -> dict:
     logs = None
     interrupted = False
     if plant == "rust":
+        from uvs.robots import GEN3_ACTIVE
+
+        dash = _rust_recording(args.save, sc) if args.save else None
         try:
             logs, metrics = _run_rust(sc, args)
         except KeyboardInterrupt:
-            interrupted = True
-            metrics = {"steps": None}
-            if args.save:
-                _record_rust(args.save, sc, None, True)
+            if dash is not None:
+                dash.log_event(0.0, "interrupted (Ctrl-C) before the run returned", level="WARN")
+                dash.close()
             print("uvs: interrupted (the Rust plant returns no partial results)", file=sys.stderr)
             raise _Interrupted from None
+        except BaseException:
+            if dash is not None:
+                dash.close()
+            raise
         metrics["duration_s"] = duration if duration is not None else sc["duration_s"]
-        if args.save:
-            metrics["recording"] = _record_rust(args.save, sc, logs, interrupted)
+        if dash is not None:
+            with dash:
+                dash.log_logs(logs, kind=sc["controller"]["kind"], joints=GEN3_ACTIVE)
+            metrics["recording"] = args.save
     else:
         with _stdout_to_stderr():
             from uvs.lab import run_pybullet

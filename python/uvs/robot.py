@@ -31,6 +31,12 @@ __all__ = [
 ]
 
 
+def _flag(check_inertia) -> bool:
+    if not isinstance(check_inertia, bool):
+        raise ValueError(f"check_inertia: expected True or False, got {check_inertia!r}")
+    return check_inertia
+
+
 class Robot:
     """The dynamic model of a serial chain read from a URDF (a Rust ``Model`` plus workspace)."""
 
@@ -48,13 +54,17 @@ class Robot:
         active_joints: Sequence[str] | None = None,
         locked: Mapping[str, float] | None = None,
         base_link: str | None = None,
+        check_inertia: bool = True,
     ) -> Robot:
         """Builds the chain ``base_link`` (default: the URDF's root) → ``tip_link`` of a URDF file.
 
         ``active_joints``: revolute/continuous joints of the chain, base to tip. ``locked``: joint
         name → value for every other movable joint of the chain (and any movable joint branching
         off it). Raises ``ValueError`` for unknown links or joints, a document that is not a
-        serial chain, or non-finite locked values.
+        serial chain, non-finite numbers anywhere (origins, axes, limits, inertials, locked
+        values), a negative mass, or — unless ``check_inertia=False`` — inertial parameters no
+        rigid body has (inertia without mass, an inertia about the centre of mass that is not
+        positive semi-definite or breaks the triangle inequalities). Errors name the link or joint.
         """
         if active_joints is not None:
             if isinstance(active_joints, str):
@@ -72,7 +82,7 @@ class Robot:
                     raise ValueError(f"locked: the value of {name!r} is not a real number") from exc
                 locked_list.append((str(name), v))
         native = _core.RobotModel.from_urdf_file(
-            os.fspath(path), tip_link, base_link, active_joints, locked_list
+            os.fspath(path), tip_link, base_link, active_joints, locked_list, _flag(check_inertia)
         )
         return cls(native)
 
@@ -85,11 +95,16 @@ class Robot:
         active_joints: Sequence[str] | None = None,
         locked: Mapping[str, float] | None = None,
         base_link: str | None = None,
+        check_inertia: bool = True,
     ) -> Robot:
         """As :meth:`from_urdf`, from URDF text."""
         locked_list = None if locked is None else [(str(k), float(v)) for k, v in locked.items()]
         act = None if active_joints is None else [str(j) for j in active_joints]
-        return cls(_core.RobotModel.from_urdf_str(xml, tip_link, base_link, act, locked_list))
+        return cls(
+            _core.RobotModel.from_urdf_str(
+                xml, tip_link, base_link, act, locked_list, _flag(check_inertia)
+            )
+        )
 
     # --- description -------------------------------------------------------------------------
 

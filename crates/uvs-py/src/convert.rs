@@ -146,3 +146,15 @@ pub fn to_py_dmatrix<'py>(
 ) -> Bound<'py, PyArray2<f64>> {
     Array2::from_shape_fn((rows, cols), |(i, j)| data[i * cols + j]).into_pyarray(py)
 }
+
+/// A result computed from finite inputs that is not finite (an overflow for extreme inputs)
+/// becomes a `ValueError` naming the function, instead of NaN or inf handed back silently.
+pub fn finite_result(what: &str, values: &[f64]) -> PyResult<()> {
+    if values.iter().all(|v| v.is_finite()) {
+        Ok(())
+    } else {
+        Err(PyValueError::new_err(format!(
+            "{what}: the result is not finite (the inputs are too large for float64)"
+        )))
+    }
+}

@@ -4,9 +4,9 @@
 use numpy::{PyArray1, PyArray2};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
-use uvs_core::dynamics::{self, Data, Inertial, Model};
+use uvs_core::dynamics::{self, Data, Inertial, Model, UrdfOptions};
 
-use crate::convert::{core_err, dvector, matrix, scalar, to_py_dmatrix, vector};
+use crate::convert::{core_err, dvector, finite_result, matrix, scalar, to_py_dmatrix, vector};
 
 /// The rigid-body dynamics of a URDF serial chain (see `uvs.Robot`).
 #[pyclass(module = "uvs._core")]
@@ -26,6 +26,7 @@ impl RobotModel {
         base_link: Option<&str>,
         active_joints: Option<Vec<String>>,
         locked: Option<Vec<(String, f64)>>,
+        check_inertia: bool,
     ) -> PyResult<RobotModel> {
         let base = match base_link {
             Some(b) => b.to_string(),
@@ -36,8 +37,10 @@ impl RobotModel {
             .map(|v| v.iter().map(String::as_str).collect());
         let locked = locked.unwrap_or_default();
         let locked_ref: Vec<(&str, f64)> = locked.iter().map(|(k, v)| (k.as_str(), *v)).collect();
-        let model = Model::from_urdf_str(xml, &base, tip_link, active.as_deref(), &locked_ref)
-            .map_err(model_err)?;
+        let opts = UrdfOptions { check_inertia };
+        let model =
+            Model::from_urdf_str_with(xml, &base, tip_link, active.as_deref(), &locked_ref, &opts)
+                .map_err(model_err)?;
         let data = Data::new(&model);
         Ok(RobotModel { model, data })
     }
@@ -68,31 +71,47 @@ impl RobotModel {
 impl RobotModel {
     /// Builds the model from URDF text. `base_link=None`: the URDF's root link.
     #[staticmethod]
-    #[pyo3(signature = (xml, tip_link, base_link=None, active_joints=None, locked=None))]
+    #[pyo3(signature = (xml, tip_link, base_link=None, active_joints=None, locked=None, check_inertia=true))]
     fn from_urdf_str(
         xml: &str,
         tip_link: &str,
         base_link: Option<&str>,
         active_joints: Option<Vec<String>>,
         locked: Option<Vec<(String, f64)>>,
+        check_inertia: bool,
     ) -> PyResult<RobotModel> {
-        RobotModel::build(xml, tip_link, base_link, active_joints, locked)
+        RobotModel::build(
+            xml,
+            tip_link,
+            base_link,
+            active_joints,
+            locked,
+            check_inertia,
+        )
     }
 
     /// Builds the model from a URDF file.
     #[staticmethod]
-    #[pyo3(signature = (path, tip_link, base_link=None, active_joints=None, locked=None))]
+    #[pyo3(signature = (path, tip_link, base_link=None, active_joints=None, locked=None, check_inertia=true))]
     fn from_urdf_file(
         path: std::path::PathBuf,
         tip_link: &str,
         base_link: Option<&str>,
         active_joints: Option<Vec<String>>,
         locked: Option<Vec<(String, f64)>>,
+        check_inertia: bool,
     ) -> PyResult<RobotModel> {
         let xml = std::fs::read_to_string(&path).map_err(|e| {
             PyValueError::new_err(format!("path: cannot read '{}': {e}", path.display()))
         })?;
-        RobotModel::build(&xml, tip_link, base_link, active_joints, locked)
+        RobotModel::build(
+            &xml,
+            tip_link,
+            base_link,
+            active_joints,
+            locked,
+            check_inertia,
+        )
     }
 
     #[getter]
@@ -143,7 +162,7 @@ impl RobotModel {
 
     /// A copy of this model with another gravity vector (base frame, m/s²).
     fn with_gravity(&self, g: &Bound<'_, PyAny>) -> PyResult<RobotModel> {
-        let g = vector::<3>("gravity", g)?;
+        let g = vector::<3>("g", g)?;
         let model = self
             .model
             .clone()
@@ -183,6 +202,7 @@ impl RobotModel {
             h[4 * r + 3] = t.p[r];
         }
         h[15] = 1.0;
+        finite_result("fk", &h)?;
         Ok(to_py_dmatrix(py, 4, 4, &h))
     }
 
@@ -208,6 +228,7 @@ impl RobotModel {
             &mut j,
         )
         .map_err(core_err)?;
+        finite_result("point_jacobian", &j)?;
         Ok(to_py_dmatrix(py, 3, n, &j))
     }
 
@@ -220,6 +241,7 @@ impl RobotModel {
         let n = self.model.dof();
         let mut m = vec![0.0; n * n];
         dynamics::mass_matrix(&self.model, &mut self.data, &q, &mut m).map_err(core_err)?;
+        finite_result("mass_matrix", &m)?;
         Ok(to_py_dmatrix(py, n, n, &m))
     }
 
@@ -235,6 +257,7 @@ impl RobotModel {
         let mut c = vec![0.0; n * n];
         dynamics::coriolis_matrix(&self.model, &mut self.data, &q, &dq, &mut c)
             .map_err(core_err)?;
+        finite_result("coriolis_matrix", &c)?;
         Ok(to_py_dmatrix(py, n, n, &c))
     }
 
@@ -246,6 +269,7 @@ impl RobotModel {
         let q = self.joint_vec("q", q)?;
         let mut g = vec![0.0; self.model.dof()];
         dynamics::gravity(&self.model, &mut self.data, &q, &mut g).map_err(core_err)?;
+        finite_result("gravity", &g)?;
         Ok(PyArray1::from_slice(py, &g))
     }
 
@@ -261,6 +285,7 @@ impl RobotModel {
         let ddq = self.joint_vec("ddq", ddq)?;
         let mut t = vec![0.0; self.model.dof()];
         dynamics::rnea(&self.model, &mut self.data, &q, &dq, &ddq, &mut t).map_err(core_err)?;
+        finite_result("inverse_dynamics", &t)?;
         Ok(PyArray1::from_slice(py, &t))
     }
 
@@ -291,6 +316,7 @@ impl RobotModel {
             &mut t,
         )
         .map_err(core_err)?;
+        finite_result("slotine_li", &t)?;
         Ok(PyArray1::from_slice(py, &t))
     }
 
@@ -310,6 +336,7 @@ impl RobotModel {
         let mut y = vec![0.0; n * 10 * n];
         dynamics::regressor(&self.model, &mut self.data, &q, &dq, &dq_r, &ddq_r, &mut y)
             .map_err(core_err)?;
+        finite_result("regressor", &y)?;
         Ok(to_py_dmatrix(py, n, 10 * n, &y))
     }
 
@@ -340,6 +367,7 @@ impl RobotModel {
             &mut out,
         )
         .map_err(core_err)?;
+        finite_result("regressor_transpose_mul", &out)?;
         Ok(PyArray1::from_slice(py, &out))
     }
 
@@ -356,6 +384,7 @@ impl RobotModel {
         let mut a = vec![0.0; self.model.dof()];
         dynamics::forward_dynamics(&self.model, &mut self.data, &q, &dq, &tau, &mut a)
             .map_err(core_err)?;
+        finite_result("forward_dynamics", &a)?;
         Ok(PyArray1::from_slice(py, &a))
     }
 }
@@ -384,6 +413,7 @@ fn dyn_params_from_inertial<'py>(
         inertia_com: i,
     }
     .to_params();
+    finite_result("params_from_inertial", &p)?;
     Ok(PyArray1::from_slice(py, &p))
 }
 
@@ -397,6 +427,8 @@ fn dyn_inertial_from_params<'py>(
     let p = dvector("params", params)?;
     let ine = Inertial::from_params(&p).map_err(core_err)?;
     let ic: Vec<f64> = (0..9).map(|k| ine.inertia_com[(k / 3, k % 3)]).collect();
+    finite_result("inertial_from_params", &ic)?;
+    finite_result("inertial_from_params", ine.com.as_slice())?;
     Ok((
         ine.mass,
         PyArray1::from_slice(py, ine.com.as_slice()),
@@ -408,6 +440,11 @@ fn dyn_inertial_from_params<'py>(
 #[pyfunction]
 #[pyo3(signature = (params, tol=1e-12))]
 fn dyn_is_physically_consistent(params: &Bound<'_, PyAny>, tol: f64) -> PyResult<bool> {
+    if !(tol.is_finite() && tol >= 0.0) {
+        return Err(PyValueError::new_err(format!(
+            "tol: must be a finite number >= 0, got {tol}"
+        )));
+    }
     let p = dvector("params", params)?;
     if p.len() != 10 {
         return Err(PyValueError::new_err(format!(

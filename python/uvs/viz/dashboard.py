@@ -126,6 +126,13 @@ class _Batch:
         self.build = build
 
 
+def _time_column(seconds) -> rr.TimeColumn:
+    """Sim times (s) as a duration column, rounded to whole nanoseconds (as ``set_time`` does;
+    a float array would be truncated, 2.05 s becoming 2.049999999 s)."""
+    ns = np.round(np.asarray(seconds, dtype=np.float64) * 1e9).astype(np.int64)
+    return rr.TimeColumn(TIMELINE, duration=ns.astype("timedelta64[ns]"))
+
+
 def _scalar_columns(rows):
     a = np.asarray(rows, dtype=np.float64)
     cols = rr.Scalars.columns(scalars=a.reshape(-1))
@@ -393,7 +400,7 @@ class Dashboard:
             return
         self.rec.send_columns(
             path,
-            indexes=[rr.TimeColumn(TIMELINE, duration=np.asarray(batch.times))],
+            indexes=[_time_column(batch.times)],
             columns=batch.build(batch.rows),
         )
         batch.times.clear()
@@ -611,7 +618,7 @@ class Dashboard:
             if name in logs:
                 a = col(name)
                 series[key] = (a, ["u", "v"] if a.shape[1] == 2 else [key.rsplit("/", 1)[-1]])
-        times = [rr.TimeColumn(TIMELINE, duration=t)]
+        times = [_time_column(t)]
         for key, (a, labels) in series.items():
             path = "/".join([PATHS["plots"], *(_path_part(p) for p in key.split("/"))])
             self.rec.log(path, rr.SeriesLines(names=labels), static=True)

@@ -27,6 +27,7 @@ pub mod spatial;
 #[cfg(test)]
 mod tests;
 mod urdf;
+pub use urdf::UrdfOptions;
 
 pub use algorithms::{
     coriolis_matrix, forward_dynamics, forward_kinematics, gravity, link_pose, link_poses,

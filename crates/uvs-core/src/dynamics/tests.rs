@@ -638,3 +638,116 @@ fn bad_input_is_an_error_not_a_panic() {
     // tip in the middle of the arm: everything beyond must be locked
     assert!(Model::from_urdf_str(GEN3, "base_link", "forearm_link", None, &[]).is_err());
 }
+
+/// A two-link URDF whose `arm` link has the given inertial block and whose joint has `origin`.
+fn two_links(inertial: &str, origin: &str) -> String {
+    format!(
+        r#"<robot name="t">
+  <link name="base"/>
+  <link name="arm">{inertial}</link>
+  <joint name="j1" type="revolute">
+    <parent link="base"/><child link="arm"/>
+    <origin {origin}/><axis xyz="0 0 1"/>
+    <limit lower="-1" upper="1" effort="10" velocity="1"/>
+  </joint>
+</robot>"#
+    )
+}
+
+fn inertial(m: &str, ixx: &str, iyy: &str, izz: &str) -> String {
+    format!(
+        r#"<inertial><origin xyz="0.1 0 0" rpy="0 0 0"/><mass value="{m}"/>
+        <inertia ixx="{ixx}" ixy="0" ixz="0" iyy="{iyy}" iyz="0" izz="{izz}"/></inertial>"#
+    )
+}
+
+fn load(xml: &str, check: bool) -> Result<Model> {
+    Model::from_urdf_str_with(
+        xml,
+        "base",
+        "arm",
+        None,
+        &[],
+        &UrdfOptions {
+            check_inertia: check,
+        },
+    )
+}
+
+#[test]
+fn urdf_loader_rejects_non_physical_inertia_naming_the_link() {
+    let origin = r#"xyz="0 0 0.1" rpy="0 0 0""#;
+    // a physical body loads, and its gravity torque is finite
+    let ok = two_links(&inertial("1.0", "0.01", "0.02", "0.025"), origin);
+    let m = load(&ok, true).unwrap();
+    assert_eq!(m.dof(), 1);
+    // negative mass: refused even without the inertia check
+    let neg = two_links(&inertial("-1.0", "0.01", "0.01", "0.01"), origin);
+    for check in [true, false] {
+        let e = load(&neg, check).unwrap_err().to_string();
+        assert!(
+            e.contains("link 'arm'") && e.contains("negative mass"),
+            "{e}"
+        );
+    }
+    // not positive semi-definite, triangle inequality broken, inertia without mass
+    for (ine, what) in [
+        (
+            inertial("1.0", "-0.01", "0.02", "0.02"),
+            "positive semi-definite",
+        ),
+        (inertial("1.0", "0.01", "0.01", "0.05"), "triangle"),
+        (inertial("0.0", "0.01", "0.01", "0.01"), "without mass"),
+    ] {
+        let xml = two_links(&ine, origin);
+        let e = load(&xml, true).unwrap_err().to_string();
+        assert!(e.contains("link 'arm'") && e.contains(what), "{e}");
+        assert!(
+            e.contains("check_inertia"),
+            "the error names the opt-out: {e}"
+        );
+        // the default constructor checks too
+        assert!(Model::from_urdf_str(&xml, "base", "arm", None, &[]).is_err());
+        // the explicit opt-out loads it
+        assert!(load(&xml, false).is_ok(), "{what}");
+    }
+    // a point mass (zero inertia) and a massless link without inertia are physical
+    assert!(load(&two_links(&inertial("1.0", "0", "0", "0"), origin), true).is_ok());
+    assert!(load(&two_links(&inertial("0", "0", "0", "0"), origin), true).is_ok());
+    // the shipped Gen3 URDFs pass the check
+    for xml in [GEN3, GEN3_SEED] {
+        assert!(Model::from_urdf_str(xml, "base_link", "target_link", None, &[]).is_ok());
+    }
+}
+
+#[test]
+fn urdf_loader_rejects_non_finite_numbers_whatever_the_options() {
+    let good = inertial("1.0", "0.01", "0.02", "0.025");
+    let cases = [
+        (
+            two_links(&good, r#"xyz="0 NaN 0.1" rpy="0 0 0""#),
+            "joint 'j1': the origin",
+        ),
+        (
+            two_links(&good, r#"xyz="0 0 0.1" rpy="0 inf 0""#),
+            "joint 'j1': the origin",
+        ),
+        (
+            two_links(&inertial("NaN", "0.01", "0.02", "0.025"), r#"xyz="0 0 0""#),
+            "link 'arm'",
+        ),
+        (
+            two_links(
+                &good.replace(r#"xyz="0.1 0 0""#, r#"xyz="nan 0 0""#),
+                r#"xyz="0 0 0""#,
+            ),
+            "link 'arm': the inertial origin",
+        ),
+    ];
+    for (xml, what) in cases {
+        for check in [true, false] {
+            let e = load(&xml, check).unwrap_err().to_string();
+            assert!(e.contains(what) && e.contains("non-finite"), "{e}");
+        }
+    }
+}

@@ -27,21 +27,96 @@ fn pose(p: &urdf_rs::Pose) -> Transform {
     }
 }
 
+/// How strictly [`Model::from_urdf_str_with`] checks a document.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct UrdfOptions {
+    /// Refuse inertial parameters that no rigid body has (default `true`): a negative mass, a
+    /// rotational inertia without mass, or an inertia about the centre of mass that is not
+    /// positive semi-definite or breaks the triangle inequalities of its principal moments
+    /// (`I₁ + I₂ ≥ I₃`). Non-finite numbers are refused whatever this says.
+    pub check_inertia: bool,
+}
+
+impl Default for UrdfOptions {
+    fn default() -> Self {
+        UrdfOptions {
+            check_inertia: true,
+        }
+    }
+}
+
+/// Relative tolerance of the physical-consistency checks (URDF numbers are often rounded).
+const INERTIA_TOL: f64 = 1e-9;
+
+/// `what` (e.g. "joint 'j1': the origin") names the pose in the error.
+fn check_finite_pose(what: &str, p: &urdf_rs::Pose) -> Result<()> {
+    if p.xyz.0.iter().chain(p.rpy.0.iter()).all(|v| v.is_finite()) {
+        Ok(())
+    } else {
+        Err(err(format!("{what} (xyz, rpy) holds a non-finite number")))
+    }
+}
+
+/// A rigid body's mass and rotational inertia about its centre of mass can be real: m ≥ 0, and
+/// for m > 0 principal moments ≥ 0 satisfying the triangle inequalities; for m = 0 no inertia.
+fn check_physical(link: &str, m: f64, ic: &Matrix3<f64>) -> Result<()> {
+    let hint = "(load it anyway with check_inertia=False / UrdfOptions { check_inertia: false })";
+    if m < 0.0 {
+        return Err(err(format!("link '{link}': negative mass {m} kg {hint}")));
+    }
+    let scale = ic.amax();
+    if m == 0.0 {
+        if scale > 0.0 {
+            return Err(err(format!(
+                "link '{link}': rotational inertia without mass (mass 0, largest inertia entry {scale}) {hint}"
+            )));
+        }
+        return Ok(());
+    }
+    let ev = ic.symmetric_eigen().eigenvalues;
+    let tol = INERTIA_TOL * scale.max(f64::MIN_POSITIVE);
+    let (a, b, c) = (ev[0], ev[1], ev[2]);
+    if a < -tol || b < -tol || c < -tol {
+        return Err(err(format!(
+            "link '{link}': the inertia about the centre of mass is not positive semi-definite (principal moments {a:.6e}, {b:.6e}, {c:.6e}) {hint}"
+        )));
+    }
+    if a + b < c - tol || b + c < a - tol || a + c < b - tol {
+        return Err(err(format!(
+            "link '{link}': the principal moments of inertia {a:.6e}, {b:.6e}, {c:.6e} break the triangle inequality (each at most the sum of the other two) {hint}"
+        )));
+    }
+    Ok(())
+}
+
 /// The spatial inertia of a URDF link about its own frame origin.
-fn link_inertia(link: &urdf_rs::Link) -> Result<RigidInertia> {
+fn link_inertia(link: &urdf_rs::Link, opts: &UrdfOptions) -> Result<RigidInertia> {
     let ine = &link.inertial;
     let i = &ine.inertia;
     let vals = [ine.mass.value, i.ixx, i.ixy, i.ixz, i.iyy, i.iyz, i.izz];
-    if !vals.iter().all(|v| v.is_finite()) || ine.mass.value < 0.0 {
+    if !vals.iter().all(|v| v.is_finite()) {
         return Err(err(format!(
-            "link '{}': mass and inertia must be finite, mass >= 0",
+            "link '{}': the mass or the inertia holds a non-finite number",
             link.name
         )));
     }
-    let o = pose(&ine.origin);
+    check_finite_pose(
+        &format!("link '{}': the inertial origin", link.name),
+        &ine.origin,
+    )?;
     let ic_frame = Matrix3::new(
         i.ixx, i.ixy, i.ixz, i.ixy, i.iyy, i.iyz, i.ixz, i.iyz, i.izz,
     );
+    if opts.check_inertia {
+        check_physical(&link.name, ine.mass.value, &ic_frame)?;
+    } else if ine.mass.value < 0.0 {
+        // even unchecked, a negative mass breaks the algorithms' assumptions (M(q) ≻ 0)
+        return Err(err(format!(
+            "link '{}': negative mass {} kg",
+            link.name, ine.mass.value
+        )));
+    }
+    let o = pose(&ine.origin);
     let ic = o.r * ic_frame * o.r.transpose();
     let m = ine.mass.value;
     let c = o.p;
@@ -106,9 +181,29 @@ impl Model {
         active_joints: Option<&[&str]>,
         locked: &[(&str, f64)],
     ) -> Result<Model> {
+        Model::from_urdf_str_with(
+            xml,
+            base_link,
+            tip_link,
+            active_joints,
+            locked,
+            &UrdfOptions::default(),
+        )
+    }
+
+    /// [`Model::from_urdf_str`] with explicit [`UrdfOptions`] (e.g. to load a document whose
+    /// inertial parameters are not physically consistent).
+    pub fn from_urdf_str_with(
+        xml: &str,
+        base_link: &str,
+        tip_link: &str,
+        active_joints: Option<&[&str]>,
+        locked: &[(&str, f64)],
+        opts: &UrdfOptions,
+    ) -> Result<Model> {
         let robot = urdf_rs::read_from_string(xml)
             .map_err(|e| err(format!("urdf: cannot parse the document: {e}")))?;
-        Model::from_robot(&robot, base_link, tip_link, active_joints, locked)
+        Model::from_robot_with(&robot, base_link, tip_link, active_joints, locked, opts)
     }
 
     /// [`Model::from_urdf_str`] on the contents of a file.
@@ -153,6 +248,25 @@ impl Model {
         active_joints: Option<&[&str]>,
         locked: &[(&str, f64)],
     ) -> Result<Model> {
+        Model::from_robot_with(
+            robot,
+            base_link,
+            tip_link,
+            active_joints,
+            locked,
+            &UrdfOptions::default(),
+        )
+    }
+
+    /// [`Model::from_robot`] with explicit [`UrdfOptions`].
+    pub fn from_robot_with(
+        robot: &urdf_rs::Robot,
+        base_link: &str,
+        tip_link: &str,
+        active_joints: Option<&[&str]>,
+        locked: &[(&str, f64)],
+        opts: &UrdfOptions,
+    ) -> Result<Model> {
         let link_idx: HashMap<&str, usize> = robot
             .links
             .iter()
@@ -180,6 +294,14 @@ impl Model {
         let mut parent_joint: HashMap<&str, usize> = HashMap::new();
         let mut child_joints: HashMap<&str, Vec<usize>> = HashMap::new();
         for (ji, j) in robot.joints.iter().enumerate() {
+            check_finite_pose(&format!("joint '{}': the origin", j.name), &j.origin)?;
+            let lim = &j.limit;
+            if [lim.lower, lim.upper, lim.effort, lim.velocity]
+                .iter()
+                .any(|v| v.is_nan())
+            {
+                return Err(err(format!("joint '{}': a limit is NaN", j.name)));
+            }
             for l in [&j.parent.link, &j.child.link] {
                 if !link_idx.contains_key(l.as_str()) {
                     return Err(err(format!("joint '{}': unknown link '{}'", j.name, l)));
@@ -312,9 +434,9 @@ impl Model {
             }
             let link = &robot.links[link_idx[lname]];
             if let Some(b) = body {
-                inertias[b] = inertias[b].add(&link_inertia(link)?.to_parent(&offset));
+                inertias[b] = inertias[b].add(&link_inertia(link, opts)?.to_parent(&offset));
             } else {
-                link_inertia(link)?; // validate even what the fixed base carries
+                link_inertia(link, opts)?; // validate even what the fixed base carries
             }
             links.push(LinkFrame {
                 name: lname.to_string(),
