@@ -53,8 +53,8 @@ PLOT_GROUPS = (
 
 #: Where the 3-D view's eye starts (world frame, m): the Gen3 (base at the origin, about 1.2 m
 #: tall when stretched) and the scenarios' camera, seen from the side and above.
-EYE_POSITION = (2.6, -2.4, 1.9)
-EYE_TARGET = (0.35, 0.0, 0.45)
+EYE_POSITION = (1.8, -2.1, 1.45)
+EYE_TARGET = (0.3, -0.05, 0.85)
 
 
 def make_blueprint(robot_name: str = "gen3_kinova") -> rrb.Blueprint:
