@@ -54,9 +54,9 @@ def main() -> None:
     ap.add_argument("--duration", type=float, default=5.0)
     ap.add_argument("--repeat", type=int, default=3)
     args = ap.parse_args()
-    import uvs.viz
+    from uvs import viz
 
-    uvs.viz.Dashboard = _Counting  # what uvs.lab._make_dashboard instantiates
+    viz.Dashboard = _Counting  # what uvs.lab._make_dashboard instantiates
     sc = uvs.scenarios.load(uvs.scenarios.DEMO_SCENARIO)
     walls = {"none": [], "save": []}
     shares = []

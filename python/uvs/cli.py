@@ -278,9 +278,8 @@ def _check_run_args(args, plant: str) -> None:
                 raise ValueError(f"{opt}: only with --serve")
     elif (args.grpc_port is not None or args.web_port is not None) and not args.serve:
         raise ValueError("--grpc-port/--web-port: only with --serve")
-    if sum(bool(x) for x in (args.save, args.viewer, args.serve)) > 1 and not (
-        args.viewer and args.save
-    ):
+    n_out = sum(bool(x) for x in (args.save, args.viewer, args.serve))
+    if n_out > 1 and not (n_out == 2 and args.viewer and args.save):
         raise ValueError(
             "--save, --viewer and --serve: choose one (--viewer spawn may take --save)"
         )
@@ -326,6 +325,10 @@ def cmd_demo(args) -> int:
 
 
 def cmd_plot(args) -> int:
+    try:
+        import matplotlib  # noqa: F401
+    except ImportError:
+        raise ValueError("plot: needs matplotlib (pip install 'uvs[plot]')") from None
     from uvs.plot import plot_file
 
     out = Path(args.out)
