@@ -52,8 +52,9 @@ def test_results_on_stdout_progress_on_stderr_same_summary_for_both_plants(tmp_p
     for out, plant in ((rust.stdout, "rust"), (pyb.stdout, "pybullet")):
         lines = out.splitlines()
         assert lines[0].startswith(f"leite-translation on the {plant} plant"), out
-        labels = [ln.split("  ")[1] for ln in lines[1:] if ln.startswith("  ")]
-        assert labels[: len(SUMMARY_KEYS)] == [lab for _, lab in SUMMARY_KEYS], out
+        rows = [ln.split(None, 2) for ln in lines[1:] if ln.startswith("  ")]
+        assert [r[0] for r in rows[: len(SUMMARY_KEYS)]] == [k for k, _ in SUMMARY_KEYS], out
+        assert [r[2] for r in rows[: len(SUMMARY_KEYS)]] == [lab for _, lab in SUMMARY_KEYS]
 
 
 def test_json_output_is_the_metrics(tmp_path):

@@ -118,17 +118,13 @@ def _summary(metrics: dict) -> str:
     if metrics.get("interrupted"):
         head += " (interrupted: partial results)"
     lines = [head + ":"]
-    for k, label in SUMMARY_KEYS:
+    for k, label in SUMMARY_KEYS:  # key (as in --json / --metrics), value, meaning
         if k in metrics:
-            lines.append(f"  {label:<36} {_fmt(metrics[k])}")
-    for key, label in (
-        ("metrics_path", "metrics"),
-        ("logs_path", "logs"),
-        ("recording", "recording"),
-    ):
+            lines.append(f"  {k:<22} {_fmt(metrics[k]):<10}  {label}")
+    for key in ("metrics_path", "logs_path", "recording"):
         if metrics.get(key):
             extra = f"  (open it with: rerun {metrics[key]})" if key == "recording" else ""
-            lines.append(f"  {label:<36} {metrics[key]}{extra}")
+            lines.append(f"  {key:<22} {metrics[key]}{extra}")
     return "\n".join(lines)
 
 
@@ -191,11 +187,11 @@ def _rust_recording(path: str, sc: dict):
     """The Rerun recording of a Rust-plant run, opened before the run (so that Ctrl-C only has to
     close it): the static scene now, the logs (`Dashboard.log_logs`: the dashboard's time series
     and the moving arm) when the run returns."""
-    from uvs.robots import GEN3_LOCKED, gen3_urdf
+    from uvs.robots.urdf_tools import lab_urdf
     from uvs.viz import Dashboard
 
     dash = Dashboard("save", path)
-    dash.log_robot_model(gen3_urdf(sc["robot"]["variant"], locked=GEN3_LOCKED))
+    dash.log_robot_model(lab_urdf(sc["robot"])[0])
     dash.log_event(0.0, f"{sc['name']}: {sc['controller']['kind']} controller, Rust plant")
     dash.flush()
     return dash
@@ -209,8 +205,6 @@ def _run(sc: dict, args, *, plant: str) -> dict:
     logs = None
     interrupted = False
     if plant == "rust":
-        from uvs.robots import GEN3_ACTIVE
-
         dash = _rust_recording(args.save, sc) if args.save else None
         try:
             logs, metrics = _run_rust(sc, args)
@@ -227,7 +221,8 @@ def _run(sc: dict, args, *, plant: str) -> dict:
         metrics["duration_s"] = duration if duration is not None else sc["duration_s"]
         if dash is not None:
             with dash:
-                dash.log_logs(logs, kind=sc["controller"]["kind"], joints=GEN3_ACTIVE)
+                joints = sc["robot"].get("active_joints")
+                dash.log_logs(logs, kind=sc["controller"]["kind"], joints=joints)
             metrics["recording"] = args.save
     else:
         with _stdout_to_stderr():

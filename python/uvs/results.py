@@ -94,8 +94,10 @@ def save_logs(
     if not logs:
         raise ValueError("logs: no channels")
     kind = None
+    joints: Sequence[str] = _JOINTS
     if scenario is not None:
         kind = scenario.get("controller", {}).get("kind")
+        joints = scenario.get("robot", {}).get("active_joints") or _JOINTS
     arrays = {k: np.asarray(v, dtype=np.float64) for k, v in logs.items()}
     rows = {a.shape[0] if a.ndim else -1 for a in arrays.values()}
     if len(rows) != 1 or -1 in rows:
@@ -103,7 +105,7 @@ def save_logs(
     columns: dict[str, np.ndarray] = {}
     layout: dict[str, dict] = {}
     for name, a in arrays.items():
-        cols = channel_columns(name, a.shape, kind)
+        cols = channel_columns(name, a.shape, kind, joints)
         flat = a.reshape(a.shape[0], -1)
         for j, c in enumerate(cols):
             columns[c] = np.ascontiguousarray(flat[:, j])

@@ -714,6 +714,18 @@ fn urdf_loader_rejects_non_physical_inertia_naming_the_link() {
     // a point mass (zero inertia) and a massless link without inertia are physical
     assert!(load(&two_links(&inertial("1.0", "0", "0", "0"), origin), true).is_ok());
     assert!(load(&two_links(&inertial("0", "0", "0", "0"), origin), true).is_ok());
+    // the fixed base's placeholder inertia never enters the dynamics: not checked (pybullet's
+    // iiwa gives its base mass 0 and inertia 0.06), but it must still be finite
+    let base_placeholder = ok.replace(
+        r#"<link name="base"/>"#,
+        r#"<link name="base"><inertial><mass value="0"/><inertia ixx="0.06" ixy="0" ixz="0" iyy="0.06" iyz="0" izz="0.03"/></inertial></link>"#,
+    );
+    assert!(load(&base_placeholder, true).is_ok());
+    let base_nan = base_placeholder.replace(r#"izz="0.03""#, r#"izz="NaN""#);
+    assert!(load(&base_nan, true)
+        .unwrap_err()
+        .to_string()
+        .contains("link 'base'"));
     // the shipped Gen3 URDFs pass the check
     for xml in [GEN3, GEN3_SEED] {
         assert!(Model::from_urdf_str(xml, "base_link", "target_link", None, &[]).is_ok());

@@ -89,8 +89,8 @@ fn check_physical(link: &str, m: f64, ic: &Matrix3<f64>) -> Result<()> {
     Ok(())
 }
 
-/// The spatial inertia of a URDF link about its own frame origin.
-fn link_inertia(link: &urdf_rs::Link, opts: &UrdfOptions) -> Result<RigidInertia> {
+/// Every number of a link's inertial block is finite.
+fn check_link_finite(link: &urdf_rs::Link) -> Result<()> {
     let ine = &link.inertial;
     let i = &ine.inertia;
     let vals = [ine.mass.value, i.ixx, i.ixy, i.ixz, i.iyy, i.iyz, i.izz];
@@ -103,7 +103,14 @@ fn link_inertia(link: &urdf_rs::Link, opts: &UrdfOptions) -> Result<RigidInertia
     check_finite_pose(
         &format!("link '{}': the inertial origin", link.name),
         &ine.origin,
-    )?;
+    )
+}
+
+/// The spatial inertia of a URDF link about its own frame origin.
+fn link_inertia(link: &urdf_rs::Link, opts: &UrdfOptions) -> Result<RigidInertia> {
+    check_link_finite(link)?;
+    let ine = &link.inertial;
+    let i = &ine.inertia;
     let ic_frame = Matrix3::new(
         i.ixx, i.ixy, i.ixz, i.ixy, i.iyy, i.iyz, i.ixz, i.iyz, i.izz,
     );
@@ -436,7 +443,10 @@ impl Model {
             if let Some(b) = body {
                 inertias[b] = inertias[b].add(&link_inertia(link, opts)?.to_parent(&offset));
             } else {
-                link_inertia(link, opts)?; // validate even what the fixed base carries
+                // What the fixed base carries never enters the dynamics: its numbers must be
+                // finite, but many URDFs give the base a placeholder inertia (e.g. pybullet's
+                // iiwa: mass 0 with inertia 0.06), so the physical check is not applied to it.
+                check_link_finite(link)?;
             }
             links.push(LinkFrame {
                 name: lname.to_string(),
