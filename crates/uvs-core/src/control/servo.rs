@@ -245,6 +245,11 @@ pub trait Servo: Send {
     /// The telemetry as the last step left it (its desired features; the other fields as of the
     /// last [`Servo::telemetry`] call), evaluating nothing.
     fn last_telemetry(&self) -> &Telemetry;
+    /// The law's current estimate of the robot's dynamic parameters (10 per body, the URDF
+    /// model's order), or empty if it adapts none (the default). For offline identification.
+    fn dynamics_estimate(&self) -> &[f64] {
+        &[]
+    }
 }
 
 /// Checks the joint-state arguments of a [`Servo::step`].

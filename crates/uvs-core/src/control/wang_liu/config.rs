@@ -295,6 +295,9 @@ impl Servo for WangLiuServo {
     fn estimate_names(&self) -> &'static [&'static str] {
         &ESTIMATE_NAMES
     }
+    fn dynamics_estimate(&self) -> &[f64] {
+        self.ctl.phi_hat()
+    }
 
     fn step(
         &mut self,
