@@ -147,6 +147,18 @@ pub fn to_py_dmatrix<'py>(
     Array2::from_shape_fn((rows, cols), |(i, j)| data[i * cols + j]).into_pyarray(py)
 }
 
+/// A result computed from finite inputs that is not finite (an overflow for extreme inputs)
+/// becomes a `ValueError` naming the function, instead of NaN or inf handed back silently.
+pub fn finite_result(what: &str, values: &[f64]) -> PyResult<()> {
+    if values.iter().all(|v| v.is_finite()) {
+        Ok(())
+    } else {
+        Err(PyValueError::new_err(format!(
+            "{what}: the result is not finite (the inputs are too large for float64)"
+        )))
+    }
+}
+
 /// A finite vector of exactly `n ≤ N` numbers into fixed storage (no allocation for lists,
 /// tuples and float64 arrays): the joint-state arguments of the 1 kHz calls.
 pub fn fixed_vector<const N: usize>(

@@ -18,7 +18,6 @@ from __future__ import annotations
 import hashlib
 import math
 import os
-import tempfile
 import xml.etree.ElementTree as ET
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -130,31 +129,13 @@ def _fmt(v: Sequence[float]) -> str:
 
 
 # ------------------------------------------------------------------------- derived URDFs
-def _cache_dir() -> Path:
-    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
-    d = Path(base) / "uvs" / "urdf"
-    try:
-        d.mkdir(parents=True, exist_ok=True)
-        return d
-    except OSError:  # pragma: no cover - read-only home
-        d = Path(tempfile.mkdtemp(prefix="uvs-urdf-"))
-        return d
-
-
 def _write_cached(text: str, stem: str) -> Path:
+    """The derived URDF in the per-user cache (`uvs._cache`: private, content addressed, written
+    atomically, never through a symlink)."""
+    from uvs._cache import cache_dir, cached_file
+
     digest = hashlib.sha256(text.encode()).hexdigest()[:20]
-    path = _cache_dir() / f"{stem}-{digest}.urdf"
-    if path.is_file() and not path.is_symlink():
-        try:
-            if path.read_text() == text:
-                return path
-        except OSError:
-            pass
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-", suffix=".urdf")
-    with os.fdopen(fd, "w") as f:
-        f.write(text)
-    os.replace(tmp, path)
-    return path
+    return cached_file(cache_dir("urdf"), f"{stem}-{digest}.urdf", text.encode())
 
 
 def lock_joints(root: ET.Element, locked: Mapping[str, float]) -> None:
