@@ -5,6 +5,7 @@
 
 use pyo3::prelude::*;
 
+mod batch;
 mod convert;
 mod dynamics;
 mod gen3;
@@ -19,6 +20,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     gen3::register(m)?;
     leite::register(m)?;
     sim::register(m)?;
+    batch::register(m)?;
     dynamics::register(m)?;
     wang_liu::register(m)?;
     Ok(())

@@ -692,6 +692,20 @@ fn fill_points(
 /// `duration` seconds (default: the scenario's). Allocates the logs up front; the loop itself
 /// calls only allocation-free code.
 pub fn run(scenario: &Scenario, urdf: &str, duration: Option<f64>) -> Result<RunOutput> {
+    run_logged(scenario, urdf, duration, true)
+}
+
+/// As [`run`], metrics only: no log is allocated or recorded (the sweeps' fast path).
+pub fn run_metrics(scenario: &Scenario, urdf: &str, duration: Option<f64>) -> Result<Metrics> {
+    run_logged(scenario, urdf, duration, false).map(|o| o.metrics)
+}
+
+fn run_logged(
+    scenario: &Scenario,
+    urdf: &str,
+    duration: Option<f64>,
+    log: bool,
+) -> Result<RunOutput> {
     let s = scenario;
     let mut ctl = ScenarioController::new(s, urdf)?;
     let duration = duration.unwrap_or(s.duration_s);
@@ -727,7 +741,7 @@ pub fn run(scenario: &Scenario, urdf: &str, duration: Option<f64>) -> Result<Run
     let feat_w = if ctl.kind() == Kind::Leite { 3 } else { 2 * k };
     let est_w = ctl.n_estimates();
 
-    let n_log = steps / s.log_every + 1;
+    let n_log = if log { steps / s.log_every + 1 } else { 0 };
     let mk = |name: &'static str, width: usize| Channel {
         name,
         width,
@@ -820,7 +834,7 @@ pub fn run(scenario: &Scenario, urdf: &str, duration: Option<f64>) -> Result<Run
             m.max_px_last = m.max_px_last.max(err);
             m.area_err_rel_last = m.area_err_rel_last.max(area_err);
         }
-        if step % s.log_every == 0 {
+        if log && step % s.log_every == 0 {
             ch[0].data.push(t);
             ch[1].data.extend_from_slice(q.as_slice());
             ch[2].data.extend_from_slice(dq.as_slice());

@@ -1,0 +1,91 @@
+//! `uvs._core.sim_run_batch`: many Rust-plant runs on a thread pool with the GIL released once
+//! for the whole batch (`uvs_core::sim::batch`). Metrics only; a run that fails is its error
+//! message, never an exception.
+
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+use pyo3::types::{PyDict, PyList};
+use uvs_core::sim::batch::{run_batch, Job};
+use uvs_core::sim::runner::Metrics;
+use uvs_core::sim::scenario::Scenario;
+
+/// The metrics of one run as the dict `sim_run` returns (same keys).
+fn metrics_dict<'py>(py: Python<'py>, m: &Metrics) -> PyResult<Bound<'py, PyDict>> {
+    let md = PyDict::new(py);
+    md.set_item("rms_px_last", m.rms_px_last)?;
+    md.set_item("max_px_last", m.max_px_last)?;
+    md.set_item("area_err_rel_last", m.area_err_rel_last)?;
+    md.set_item("max_abs_torque", m.max_abs_torque)?;
+    md.set_item("torque_within_limits", m.torque_within_limits)?;
+    md.set_item("saturated_steps", m.saturated_steps)?;
+    md.set_item("steps", m.steps)?;
+    md.set_item("frames", m.frames)?;
+    md.set_item("frames_lost", m.frames_not_visible)?;
+    md.set_item("wall_s", m.wall_s)?;
+    md.set_item("realtime_factor", m.realtime_factor)?;
+    Ok(md)
+}
+
+/// Runs `scenarios` (JSON documents) on the Rust plant, `urdfs[i]` the URDF text of
+/// `scenarios[i]`'s robot, for `duration` s each (default: each scenario's), on `threads`
+/// threads (0: one per core). Returns one item per scenario, in order: the metrics dict, or the
+/// error message (str) of a run that failed. Malformed scenarios raise `ValueError` (naming the
+/// index) before any run.
+#[pyfunction]
+#[pyo3(signature = (scenarios, urdfs, duration=None, threads=0))]
+fn sim_run_batch<'py>(
+    py: Python<'py>,
+    scenarios: Vec<String>,
+    urdfs: Vec<String>,
+    duration: Option<f64>,
+    threads: usize,
+) -> PyResult<Bound<'py, PyList>> {
+    if urdfs.len() != scenarios.len() {
+        return Err(PyValueError::new_err(format!(
+            "urdfs: expected one URDF per scenario ({}), got {}",
+            scenarios.len(),
+            urdfs.len()
+        )));
+    }
+    if let Some(d) = duration {
+        if !(d.is_finite() && d > 0.0) {
+            return Err(PyValueError::new_err("duration: must be positive"));
+        }
+    }
+    if threads > 1024 {
+        return Err(PyValueError::new_err("threads: at most 1024"));
+    }
+    let results = py.detach(|| -> Result<_, String> {
+        let mut parsed = Vec::with_capacity(scenarios.len());
+        for (i, json) in scenarios.iter().enumerate() {
+            let s: Scenario =
+                serde_json::from_str(json).map_err(|e| format!("scenarios[{i}]: scenario: {e}"))?;
+            s.validate().map_err(|e| format!("scenarios[{i}]: {e}"))?;
+            parsed.push(s);
+        }
+        let jobs: Vec<Job<'_>> = parsed
+            .iter()
+            .zip(urdfs.iter())
+            .map(|(s, u)| Job {
+                scenario: s,
+                urdf: u,
+                duration,
+            })
+            .collect();
+        run_batch(&jobs, threads).map_err(|e| e.to_string())
+    });
+    let results = results.map_err(PyValueError::new_err)?;
+    let out = PyList::empty(py);
+    for r in &results {
+        match r {
+            Ok(m) => out.append(metrics_dict(py, m)?)?,
+            Err(msg) => out.append(msg)?,
+        }
+    }
+    Ok(out)
+}
+
+pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(sim_run_batch, m)?)?;
+    Ok(())
+}
