@@ -5,6 +5,9 @@ uvs config show NAME|--config FILE  print a scenario's full TOML (defaults inclu
 uvs run NAME|--config FILE [--plant pybullet|rust] [--duration S] [--metrics PATH]
         [--save PATH.rrd | --viewer spawn | --serve] [--set section.key=value ...]
 uvs demo [--duration S] [--save PATH.rrd]
+uvs sweep ENVELOPE|NAME --n N --seed S --out RESULTS.parquet [--controllers leite,ibvs]
+        [--plant rust|pybullet] [--backend local|ray] [--workers W]
+uvs sweep-report RESULTS.parquet --out DIR
 """
 
 from __future__ import annotations
@@ -124,6 +127,80 @@ def cmd_demo(args) -> int:
     return 0
 
 
+# --- sweeps (docs/sweeps.md) ------------------------------------------------------------------
+
+
+def cmd_sweep(args) -> int:
+    from uvs.sweep import sweep
+
+    try:
+        s = sweep(
+            args.envelope,
+            n=args.n,
+            seed=args.seed,
+            out=args.out,
+            controllers=args.controllers,
+            plant=args.plant,
+            backend=args.backend,
+            workers=args.workers,
+            batch_size=args.batch_size,
+            progress=not args.quiet,
+        )
+    except KeyboardInterrupt as exc:
+        s = exc.args[0] if exc.args and isinstance(exc.args[0], dict) else None
+        kept = f"{s['ran']} runs finished this time" if s else "finished runs"
+        print(
+            f"uvs sweep: interrupted; {kept} kept in {args.out} — run the same command "
+            "again to resume",
+            file=sys.stderr,
+        )
+        return 130
+    rej = ", ".join(f"{k} {v}" for k, v in s["rejected"].items()) or "none"
+    print(f"{s['draws']} draws: {s['accepted']} accepted, rejected: {rej}")
+    rate = 60.0 * s["ran"] / s["wall_s"] if s["wall_s"] > 0 else float("nan")
+    print(
+        f"{s['ran']} runs in {s['wall_s']:.1f} s ({rate:.0f} runs/min), "
+        f"{s['skipped']} already done; results in {s['out']}"
+    )
+    if s["exhausted"]:
+        print(
+            f"uvs sweep: warning: only {s['accepted']} of {args.n} draws accepted within the "
+            "attempt limit",
+            file=sys.stderr,
+        )
+    return 0
+
+
+def cmd_sweep_report(args) -> int:
+    from uvs.sweep import report
+
+    md = report(args.results, args.out)
+    print(f"report written to {md}")
+    return 0
+
+
+def _sweep_parsers(sub) -> None:
+    w = sub.add_parser("sweep", help="randomised closed loops over an envelope, to Parquet")
+    w.add_argument("envelope", help="an envelope TOML file or a built-in scenario name")
+    w.add_argument("--n", type=int, required=True, help="accepted draws")
+    w.add_argument("--seed", type=int, required=True)
+    w.add_argument("--out", required=True, help="results .parquet (re-use it to resume)")
+    w.add_argument(
+        "--controllers",
+        help="comma-separated: leite, wang-liu, ibvs (default: the base scenario's)",
+    )
+    w.add_argument("--plant", choices=["rust", "pybullet"], default="rust")
+    w.add_argument("--backend", choices=["local", "ray"], default="local")
+    w.add_argument("--workers", type=int, help="local threads/processes (default: cores)")
+    w.add_argument("--batch-size", type=int, help="runs per batch / Ray task")
+    w.add_argument("--quiet", action="store_true", help="no progress bar")
+    w.set_defaults(func=cmd_sweep)
+    rp = sub.add_parser("sweep-report", help="Markdown summary and plots of sweep results")
+    rp.add_argument("results", help="a results .parquet written by uvs sweep")
+    rp.add_argument("--out", required=True, help="directory for report.md and the PNGs")
+    rp.set_defaults(func=cmd_sweep_report)
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="uvs", description="Uncalibrated visual servoing.")
     sub = p.add_subparsers(dest="command", required=True)
@@ -159,6 +236,8 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--duration", type=float, help=f"simulated seconds (default {DEMO_DURATION_S})")
     viewer_args(d)
     d.set_defaults(func=cmd_demo)
+
+    _sweep_parsers(sub)
     return p
 
 
