@@ -11,12 +11,12 @@ An envelope is a TOML document (see ``docs/sweeps.md``)::
     estimates.camera_error = { uniform = [-0.6, 0.6] }
     camera.rate_hz = { choice = [30.0, 60.0, 120.0] }
     robot.payload_kg = { log_uniform = [0.01, 1.0] }
-    estimates.camera_rotation_deg = { normal = { mean = 0.0, std = 10.0, min = -30.0, max = 30.0 } }
+    estimates.camera_rotation_deg = { normal = { mean = 0.0, std = 10.0, min = -30, max = 30 } }
     trajectory.amplitude_px = { uniform = [0.5, 1.75], scale = true }   # × the base value
     camera.latency_frames = { uniform = [0.0, 3.0] }                    # latency_s = frames / rate
 
     [geometry]
-    orbit_rad = { uniform = [0.0, 0.5] }      # camera rotated about the target, random horizontal axis
+    orbit_rad = { uniform = [0.0, 0.5] }      # rotation about the target, random horizontal axis
     distance_scale = { uniform = [0.8, 1.2] } # camera moved closer / further from the target
     roll_rad = { uniform = [-3.141592653589793, 3.141592653589793] }   # about the optical axis
     focal_scale = { uniform = [0.7, 1.3] }    # fx, fy × this
@@ -41,8 +41,8 @@ import copy
 import hashlib
 import json
 import math
-import tomllib
 import pickle
+import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from functools import cache

@@ -31,9 +31,7 @@ def _ray():
     try:
         import ray
     except ImportError as exc:
-        raise ValueError(
-            'backend: the Ray backend needs Ray: pip install "uvs[ray]" (or pip install "ray[default]")'
-        ) from exc
+        raise ValueError('backend: the Ray backend needs Ray: pip install "uvs[ray]"') from exc
     return ray
 
 
