@@ -8,8 +8,8 @@ PY=${PYTHON:-python3}
 echo "== cargo test --workspace"
 cargo test --workspace --locked
 
-echo "== pip install .[test]"
-"$PY" -m pip install --quiet --disable-pip-version-check ".[test]"
+echo "== pip install .[test,ray]"
+"$PY" -m pip install --quiet --disable-pip-version-check ".[test,ray]"
 
 echo "== README quick start (smoke): uvs demo, examples/first_run.py"
 tmp=$(mktemp -d)

@@ -264,7 +264,8 @@ def _flatten_params(table: Mapping, prefix: str = "") -> dict[str, Any]:
     dist_fields = {"uniform", "normal", "log_uniform", "choice", "scale"}
     for k, v in table.items():
         name = f"{prefix}{k}"
-        if isinstance(v, Mapping) and v and not (set(v) & dist_fields):
+        nested = isinstance(v, Mapping) and v and all(isinstance(x, Mapping) for x in v.values())
+        if nested and not (set(v) & dist_fields):
             out.update(_flatten_params(v, name + "."))
         else:
             out[name] = v
@@ -432,6 +433,7 @@ class Envelope:
     path_samples: int
     controller_sections: dict[str, dict]
     unapplied: list[str] = field(default_factory=list)
+    _builtin_sections: dict[str, dict] = field(default_factory=dict, repr=False)
 
     # -- construction
 
@@ -568,10 +570,12 @@ class Envelope:
             return _copy(self.controller_sections[kind])
         if self.base["controller"]["kind"] == kind:
             return _copy(self.base["controller"])
+        if kind in self._builtin_sections:
+            return _copy(self._builtin_sections[kind])
         for n in scenarios.names():
             sc = scenarios.load(n)
             if sc["controller"]["kind"] == kind:
-                self.controller_sections[kind] = sc["controller"]
+                self._builtin_sections[kind] = sc["controller"]
                 return _copy(sc["controller"])
         raise _err(f"controllers: no gains for {kind!r}; add a [controllers.{kind}] table")
 

@@ -36,8 +36,16 @@ def _ray():
 
 
 def start_local(num_cpus: int | None = None) -> None:
-    """A local Ray cluster on 127.0.0.1 only, without the dashboard."""
+    """A local Ray cluster bound to 127.0.0.1 only, without the dashboard.
+
+    Ray replaces a loopback ``_node_ip_address`` by the machine's routable address on Linux
+    (so that other nodes could join) unless clusters are disabled: this disables them for this
+    process and the Ray processes it starts, so every Ray server listens on 127.0.0.1."""
+    os.environ["RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"] = "0"
     ray = _ray()
+    from ray._private import ray_constants
+
+    ray_constants.ENABLE_RAY_CLUSTER = False
     ray.init(
         address="local",
         num_cpus=num_cpus,
