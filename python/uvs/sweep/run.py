@@ -208,6 +208,13 @@ def read_results(out: str | Path):
     t = t.select(lead + rest)
     if t.num_rows:
         t = t.sort_by([("draw_id", "ascending"), ("controller", "ascending")])
+        # A crash between writing OUT and removing the parts leaves rows twice: keep one.
+        keys = list(
+            zip(t.column("draw_id").to_pylist(), t.column("controller").to_pylist(), strict=True)
+        )
+        keep = [i for i in range(len(keys)) if i == 0 or keys[i] != keys[i - 1]]
+        if len(keep) < len(keys):
+            t = t.take(keep)
     return t.replace_schema_metadata(meta)
 
 
