@@ -2,6 +2,8 @@
 resume, reports (issue 9)."""
 
 import math
+import shutil
+import struct
 import subprocess
 import sys
 
@@ -49,6 +51,21 @@ def _env_file(tmp_path, text, name="env.toml"):
 def _strip(t):
     """The table without its wall-clock column (the only one that depends on the machine)."""
     return t.drop_columns([c for c in WALL_CLOCK_COLUMNS if c in t.column_names])
+
+
+def _bits(v):
+    return struct.pack("<d", v) if isinstance(v, float) else v
+
+
+def _identical(a, b):
+    """Same columns, types and values bit for bit (NaN equal to NaN), wall clock excepted."""
+    a, b = _strip(a), _strip(b)
+    assert a.schema.equals(b.schema, check_metadata=True)
+    for c in a.column_names:
+        assert [_bits(v) for v in a.column(c).to_pylist()] == [
+            _bits(v) for v in b.column(c).to_pylist()
+        ], c
+    return True
 
 
 # --- envelopes -------------------------------------------------------------------------------
@@ -318,8 +335,7 @@ def test_same_seed_same_parquet_for_any_worker_count_and_paired_controllers(tmp_
     s2 = sweep(env, n=6, seed=11, out=two, controllers=["ibvs", "wang_liu"], workers=2)
     assert s1["ran"] == s2["ran"] == 12
     a, b = pq.read_table(one), pq.read_table(two)
-    assert _strip(a).equals(_strip(b))
-    assert a.schema.metadata == b.schema.metadata
+    assert _identical(a, b)
     # Paired: each draw is run by both controllers with the same drawn values and seed.
     rows = a.to_pylist()
     by = {}
@@ -352,12 +368,17 @@ def test_interrupted_sweep_resumes_with_only_what_is_missing(tmp_path):
     assert kept.num_rows == first["ran"]
     s = sweep(env, n=6, seed=3, out=part, workers=2)
     assert s["ran"] == 6 - first["ran"] and s["skipped"] == first["ran"]
-    assert _strip(pq.read_table(part)).equals(_strip(pq.read_table(full)))
+    assert _identical(pq.read_table(part), pq.read_table(full))
     # Nothing left to do; more draws or another controller run only the new runs.
     assert sweep(env, n=6, seed=3, out=part)["ran"] == 0
     assert sweep(env, n=8, seed=3, out=part)["ran"] == 2
     s = sweep(env, n=8, seed=3, out=part, controllers="wang-liu,ibvs")
     assert s["ran"] == 8 and s["skipped"] == 8
+    # A crash between the merge and the removal of the parts duplicates nothing.
+    (tmp_path / "part.parquet.parts").mkdir()
+    shutil.copy(part, tmp_path / "part.parquet.parts" / "part-1-000000.parquet")
+    assert _identical(read_results(part), pq.read_table(part))
+    assert sweep(env, n=8, seed=3, out=part, controllers="wang-liu,ibvs")["ran"] == 0
     # Another envelope or seed into the same file is refused.
     with pytest.raises(ValueError, match="holds another sweep"):
         sweep(env, n=6, seed=4, out=part)
@@ -464,7 +485,7 @@ def test_ray_backend_matches_local_and_survives_a_dying_worker(tmp_path):
         )
         assert marker.exists()  # a worker died mid-batch, and its batch was retried
         assert s["ran"] == 12
-        assert _strip(pq.read_table(remote)).equals(_strip(pq.read_table(local)))
+        assert _identical(pq.read_table(remote), pq.read_table(local))
     finally:
         ray.shutdown()
     assert not ray.is_initialized()
