@@ -707,6 +707,18 @@ class Envelope:
                 cols.append(f"geometry.{k}")
         return cols
 
+    def unapplied_columns(self) -> list[str]:
+        """Columns of draws that are recorded but not applied (the schema lacks their key)."""
+        out = []
+        for note in self.unapplied:
+            key = note.split(" ")[0]
+            if key == "geometry.principal_point_px":
+                out += ["geometry.cx_offset_px", "geometry.cy_offset_px"]
+            elif key.startswith("params."):
+                k = key[len("params.") :]
+                out.append(f"{k}:scale" if self.params[k].scale else k)
+        return out
+
     # -- drawing
 
     def draw(self, seed: int, draw_id: int, controllers: list[str]) -> Draw:

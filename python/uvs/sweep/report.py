@@ -178,7 +178,7 @@ def report(results: str | Path, out: str | Path) -> Path:
             )
         lines.append("")
 
-    plots = _plots(out, cols, nrows, kinds, params, rms, succ, by_key, pairs, accepted)
+    plots = _plots(out, cols, meta, nrows, kinds, params, rms, succ, by_key, pairs, accepted)
     if plots:
         lines += ["## Plots", ""]
         for title, name in plots:
@@ -188,7 +188,7 @@ def report(results: str | Path, out: str | Path) -> Path:
     return md
 
 
-def _plots(out, cols, nrows, kinds, params, rms, succ, by_key, pairs, accepted):
+def _plots(out, cols, meta, nrows, kinds, params, rms, succ, by_key, pairs, accepted):
     import matplotlib
 
     matplotlib.use("Agg")
@@ -227,10 +227,11 @@ def _plots(out, cols, nrows, kinds, params, rms, succ, by_key, pairs, accepted):
                     w = wilson_interval(kk, nn)
                     cx.append(float(x[sel].mean()))
                     rate.append(kk / nn)
-                    lo.append(kk / nn - w[0])
-                    hi.append(w[1] - kk / nn)
+                    lo.append(max(0.0, kk / nn - w[0]))
+                    hi.append(max(0.0, w[1] - kk / nn))
                 ax.errorbar(cx, rate, yerr=[lo, hi], marker="o", ms=3, capsize=2, label=k)
-            ax.set_title(p, fontsize=9)
+            off = p in meta.get("unapplied_columns", [])
+            ax.set_title(p + (" (drawn, not applied)" if off else ""), fontsize=9)
             ax.set_ylim(-0.02, 1.02)
             ax.set_ylabel("success rate", fontsize=8)
             ax.tick_params(labelsize=7)
@@ -240,7 +241,7 @@ def _plots(out, cols, nrows, kinds, params, rms, succ, by_key, pairs, accepted):
         fig.suptitle(
             "Success rate against each drawn parameter (8 quantile bins, 95 % Wilson)", fontsize=10
         )
-        fig.tight_layout()
+        fig.tight_layout(rect=(0, 0, 1, 0.97))
         fig.savefig(out / "success_vs_params.png", dpi=90)
         plt.close(fig)
         made.append(("Success rate against each drawn parameter", "success_vs_params.png"))

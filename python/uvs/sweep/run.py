@@ -313,6 +313,7 @@ def sweep(
         "base": env.base["name"],
         "params": env.param_columns(),
         "unapplied": env.unapplied,
+        "unapplied_columns": env.unapplied_columns(),
         "success": f"status ok, rms_px_last < {RMS_SUCCESS_PX:g} px, torques within limits",
     }
 
