@@ -379,7 +379,7 @@ def sweep(
         stats["exhausted"] = stats["accepted"] < n
 
     if batch_size is None:
-        batch_size = 32 if backend == "ray" else max(4, 8 * workers) if plant == "rust" else 1
+        batch_size = 32 if backend == "ray" else max(4, 16 * workers) if plant == "rust" else 1
     writer = _PartWriter(parts, columns, meta)
     bar = _progress(progress, n * len(kinds))
     t0 = time.perf_counter()
