@@ -376,33 +376,81 @@ class Arm:
 
 
 @cache
-def _robot(urdf_path: str, link: str, active: tuple, locked: tuple):
+def _robot(urdf_path: str, base: str | None, link: str, active: tuple | None, locked: tuple):
     from uvs.robot import Robot
 
     return Robot.from_urdf(
-        urdf_path, tip_link=link, active_joints=list(active), locked=dict(locked)
+        urdf_path,
+        tip_link=link,
+        base_link=base,
+        active_joints=None if active is None else list(active),
+        locked=dict(locked),
     )
 
 
+def _rpy(r: float, p: float, y: float) -> np.ndarray:
+    """URDF roll-pitch-yaw: Rz(y) Ry(p) Rx(r) (nalgebra's from_euler_angles)."""
+    cr, sr, cp, sp, cy, sy = (
+        math.cos(r),
+        math.sin(r),
+        math.cos(p),
+        math.sin(p),
+        math.cos(y),
+        math.sin(y),
+    )
+    return np.array(
+        [
+            [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+            [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+            [-sp, cp * sr, cp * cr],
+        ]
+    )
+
+
+def _urdf_path(r: Mapping) -> str:
+    from uvs.robots import gen3_urdf
+
+    name = r.get("urdf")
+    if name is None:
+        return str(gen3_urdf(r.get("variant") or "kinova"))
+    if name in ("gen3", "gen3-seed"):
+        return str(gen3_urdf("kinova" if name == "gen3" else "seed"))
+    return str(name)
+
+
 def arm_of(sc: Mapping) -> Arm:
-    """The arm of a scenario, from ``[robot]`` (the current schema; the coming ``urdf``,
-    ``tip_link``, ``active_joints``, ``locked`` and ``initial_q`` keys are honoured if present)."""
-    from uvs.robots import GEN3_ACTIVE, GEN3_LOCKED, gen3_urdf
+    """The arm of a scenario, from ``[robot]``: the canonical keys (``urdf``, ``base_link``,
+    ``tip_link``, ``active_joints``, ``locked``, ``initial_q``, ``marker_offset``,
+    ``marker_rpy``) and the earlier ones they replace (``variant``, ``target_link``,
+    ``initial_theta``, ``marker_z``)."""
+    from uvs.robots import GEN3_ACTIVE, GEN3_LOCKED
 
     r = sc["robot"]
     link = str(r.get("tip_link") or r.get("target_link") or "target_link")
-    urdf = r.get("urdf") or gen3_urdf(r.get("variant", "kinova"))
-    active = tuple(r.get("active_joints") or GEN3_ACTIVE)
-    locked = r.get("locked") or GEN3_LOCKED
-    robot = _robot(str(urdf), link, active, tuple(sorted(dict(locked).items())))
+    urdf = _urdf_path(r)
+    gen3 = r.get("urdf") in (None, "gen3", "gen3-seed")
+    active = r.get("active_joints") or (GEN3_ACTIVE if gen3 else None)
+    locked = r.get("locked") if r.get("locked") is not None else (GEN3_LOCKED if gen3 else {})
+    robot = _robot(
+        urdf,
+        r.get("base_link"),
+        link,
+        None if active is None else tuple(active),
+        tuple(sorted(dict(locked).items())),
+    )
     if r.get("initial_q") is not None:
         q0 = np.asarray(r["initial_q"], float)
     else:
         q0 = _SEED_SIGN * np.asarray(r["initial_theta"], float)
     lim = np.asarray(robot.joint_limits)
     h = 0.5 * float(r.get("marker_side", 0.1))
-    z = float(r.get("marker_z", 0.001))
-    local = np.array([[0, 0, z], [-h, h, z], [h, h, z], [h, -h, z], [-h, -h, z]], float)
+    off = r.get("marker_offset")
+    if off is None:
+        z = r.get("marker_z")
+        off = [0.0, 0.0, 0.001 if z is None else float(z)]
+    rot = _rpy(*[float(a) for a in r.get("marker_rpy", [0.0, 0.0, 0.0])])
+    flat = np.array([[0, 0, 0], [-h, h, 0], [h, h, 0], [h, -h, 0], [-h, -h, 0]], float)
+    local = flat @ rot.T + np.asarray(off, float)
     return Arm(robot, link, q0, lim[:, 0], lim[:, 1], local)
 
 
