@@ -489,3 +489,48 @@ def test_ray_backend_matches_local_and_survives_a_dying_worker(tmp_path):
     finally:
         ray.shutdown()
     assert not ray.is_initialized()
+
+
+# --- the batch binding and the PyBullet plant ------------------------------------------------
+
+
+def test_sim_run_batch_equals_single_runs_and_isolates_failures():
+    import json
+
+    from uvs import _core
+    from uvs.control import _urdf_text
+
+    sc = scenarios.load("wang-liu-circle")
+    urdf = _urdf_text(sc)
+    good = [
+        json.dumps({**sc, "seed": s, "camera": {**sc["camera"], "noise_px": 0.5}}) for s in (1, 2)
+    ]
+    bad = json.dumps({**sc, "camera": {**sc["camera"], "latency_s": 10.0}})
+    out = _core.sim_run_batch([good[0], bad, good[1]], [urdf] * 3, 0.5, 2)
+    assert isinstance(out[1], str) and "latency" in out[1]
+    for js, m in zip(good, (out[0], out[2]), strict=True):
+        _, alone = _core.sim_run(js, urdf, 0.5)
+        for k in ("rms_px_last", "max_px_last", "max_abs_torque", "frames", "steps"):
+            assert m[k] == alone[k], k
+    assert out[0]["rms_px_last"] != out[2]["rms_px_last"]  # other seed, other noise
+    with pytest.raises(ValueError, match=r"scenarios\[1\]"):
+        _core.sim_run_batch([good[0], "{}"], [urdf] * 2, 0.5)
+    with pytest.raises(ValueError, match="urdfs"):
+        _core.sim_run_batch(good, [urdf], 0.5)
+    with pytest.raises(ValueError, match="duration"):
+        _core.sim_run_batch(good, [urdf] * 2, -1.0)
+
+
+def test_pybullet_plant_runs_in_worker_processes(tmp_path):
+    pytest.importorskip("pybullet")
+    text = (
+        'base = "wang-liu-circle"\nduration_s = 0.2\n[params]\n'
+        "camera.noise_px = { uniform = [0.0, 1.0] }\n"
+    )
+    out = tmp_path / "pb.parquet"
+    s = sweep(_env_file(tmp_path, text), n=2, seed=1, out=out, plant="pybullet", workers=2)
+    rows = read_results(out).to_pylist()
+    assert s["ran"] == 2 and len(rows) == 2
+    for r in rows:
+        assert r["status"] == "ok", r["error"]
+        assert r["steps"] == 200 and r["frames"] > 0 and math.isfinite(r["rms_px_last"])
