@@ -25,7 +25,7 @@ An envelope is a TOML document (see ``docs/sweeps.md``)::
 
     [reject]
     margin_px = 0.0       # the marker must stay this far inside the image
-    path_samples = 12     # path points checked for reachability (the image check uses 4x more)
+    path_samples = 8      # path points checked for reachability (the image check uses 4x more)
 
     [controllers.ibvs]    # gains of a controller other than the base's (default: its built-in)
     ...
@@ -369,6 +369,14 @@ class Arm:
     lower: np.ndarray
     upper: np.ndarray
     marker_local: np.ndarray  # (5, 3): centre then corners TL, TR, BR, BL, in the link frame
+    normal_local: np.ndarray  # (3,): the marker face's normal in the link frame
+
+    def faces(self, q, cam: Camera) -> bool:
+        """Whether the marker's face is turned towards the camera at ``q``."""
+        t = self.robot.fk(q, self.link)
+        p = t[:3, :3] @ self.marker_local[0] + t[:3, 3]
+        centre = -(cam.r_cw.T @ cam.t_cw)
+        return float((t[:3, :3] @ self.normal_local) @ (centre - p)) > 0.0
 
     def marker_world(self, q) -> np.ndarray:
         t = self.robot.fk(q, self.link)
@@ -451,7 +459,7 @@ def arm_of(sc: Mapping) -> Arm:
     rot = _rpy(*[float(a) for a in r.get("marker_rpy", [0.0, 0.0, 0.0])])
     flat = np.array([[0, 0, 0], [-h, h, 0], [h, h, 0], [h, -h, 0], [-h, -h, 0]], float)
     local = flat @ rot.T + np.asarray(off, float)
-    return Arm(robot, link, q0, lim[:, 0], lim[:, 1], local)
+    return Arm(robot, link, q0, lim[:, 0], lim[:, 1], local, rot[:, 2].copy())
 
 
 # --- the envelope ----------------------------------------------------------------------------
@@ -558,7 +566,7 @@ class Envelope:
         if not isinstance(rej, Mapping) or set(rej) - {"margin_px", "path_samples"}:
             raise _err("[reject] accepts margin_px and path_samples only")
         margin = rej.get("margin_px", 0.0)
-        samples = rej.get("path_samples", 12)
+        samples = rej.get("path_samples", 8)
         if not isinstance(margin, int | float) or isinstance(margin, bool) or not margin >= 0:
             raise _err(f"reject.margin_px must be a non-negative number, got {margin!r}")
         if not isinstance(samples, int) or isinstance(samples, bool) or not 1 <= samples <= 1000:
@@ -798,6 +806,9 @@ class Envelope:
         if not cam.inside(px0[1:], self.margin_px).all():
             d.rejected, d.detail = "out_of_view", "the marker is not in view at the start"
             return d
+        if not arm.faces(arm.q0, cam):
+            d.rejected, d.detail = "out_of_view", "the marker turns its back to the camera"
+            return d
         self._apply_start_offset(sc, seed, draw_id, values, px0)
         path = self._desired_path(sc, px0)
         cause = self._check_path(sc, cam, arm, px0, path)
@@ -925,14 +936,48 @@ class Envelope:
         q = arm.q0.copy()
         for i in idx:
             zd = z0 * math.sqrt(path["area0"] / area[i]) if np.isfinite(area[i]) else None
-            q, res = _ik(arm, cam, q, xy[i], zd)
+            q_new, res = _ik(arm, cam, q, xy[i], zd)
+            if res <= 1.0 and not arm.faces(q_new, cam):
+                res = math.inf
+            if res > 1.0:  # a local method: try again from the start and spread configurations
+                for q_try in _restarts(arm):
+                    q_new, res = _ik(arm, cam, q_try, xy[i], zd, iters=80)
+                    if res <= 1.0 and arm.faces(q_new, cam):
+                        break
+                    res = max(res, 1.0 + 1e-9) if res <= 1.0 else res
+            q = q_new
             if res > 1.0:
                 return (
                     "unreachable",
                     f"no configuration within the joint limits reaches the desired point at "
-                    f"t = {path['t'][i]:.2f} s (IK residual {res:.1f} px)",
+                    f"t = {path['t'][i]:.2f} s with the marker facing the camera (IK residual "
+                    f"{res:.1f} px)",
                 )
         return None
+
+
+#: Restarts of the reachability IK: the start configuration, then configurations spread over
+#: the joint ranges (a fixed low-discrepancy set: the check is deterministic).
+IK_RESTARTS = 16
+
+
+def _restarts(arm: Arm):
+    yield arm.q0.copy()
+    lo = np.where(np.isfinite(arm.lower), arm.lower, -math.pi)
+    hi = np.where(np.isfinite(arm.upper), arm.upper, math.pi)
+    n = len(lo)
+    # Halton sequence (bases 2, 3, 5, 7, 11, ...), shrunk 10 % away from the limits.
+    primes = [2, 3, 5, 7, 11, 13, 17, 19, 23, 29, 31, 37][:n]
+    for k in range(1, IK_RESTARTS):
+        u = np.empty(n)
+        for j, b in enumerate(primes):
+            f, x, i = 1.0, 0.0, k
+            while i:
+                f /= b
+                x += f * (i % b)
+                i //= b
+            u[j] = x
+        yield lo + (0.05 + 0.9 * u) * (hi - lo)
 
 
 def _ik(arm: Arm, cam: Camera, q, yd, zd, iters: int = 40):
@@ -972,9 +1017,20 @@ def _ik(arm: Arm, cam: Camera, q, yd, zd, iters: int = 40):
             res = math.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
             if res < 0.5:
                 return q, res
-            jm = np.array([j0, j1, j2])
-            w = np.linalg.solve(jm @ jm.T + lam2 * np.eye(3), np.array([e0, e1, e2]))
-            dq = -(jm.T @ w)
+            # (J J^T + lam2 I)^-1 e by Cramer's rule (3 x 3, symmetric)
+            a00, a01, a02 = float(j0 @ j0) + lam2, float(j0 @ j1), float(j0 @ j2)
+            a11, a12, a22 = float(j1 @ j1) + lam2, float(j1 @ j2), float(j2 @ j2) + lam2
+            c00 = a11 * a22 - a12 * a12
+            c01 = a02 * a12 - a01 * a22
+            c02 = a01 * a12 - a02 * a11
+            det = a00 * c00 + a01 * c01 + a02 * c02
+            c11 = a00 * a22 - a02 * a02
+            c12 = a01 * a02 - a00 * a12
+            c22 = a00 * a11 - a01 * a01
+            w0 = (c00 * e0 + c01 * e1 + c02 * e2) / det
+            w1 = (c01 * e0 + c11 * e1 + c12 * e2) / det
+            w2 = (c02 * e0 + c12 * e1 + c22 * e2) / det
+            dq = -(j0 * w0 + j1 * w1 + j2 * w2)
         n = float(np.sqrt(dq @ dq))
         if n > 0.3:
             dq *= 0.3 / n
