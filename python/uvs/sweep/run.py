@@ -493,9 +493,11 @@ def _progress(enabled: bool, total: int):
 
 
 def _urdf_text(sc: dict) -> str:
-    from uvs.control import _urdf_text as text
+    """The URDF text of a scenario's robot (``robot.urdf``: a built-in name or a path; earlier
+    scenarios: ``robot.variant``)."""
+    from uvs.sweep.envelope import _urdf_path
 
-    return text(sc)
+    return Path(_urdf_path(sc["robot"])).read_text()
 
 
 def _rust_batch(jsons: list[str], urdfs: list[str], duration: float, threads: int) -> list:
@@ -542,7 +544,7 @@ class _Runner:
         out = []
         for d, k in batch:
             sc = d.scenarios[k]
-            key = json.dumps(sc["robot"].get("variant")) + str(sc["robot"].get("urdf"))
+            key = f"{sc['robot'].get('variant')}|{sc['robot'].get('urdf')}"
             if key not in self._urdf:
                 self._urdf[key] = _urdf_text(sc)
             out.append((json.dumps(sc, allow_nan=False), self._urdf[key]))
