@@ -498,7 +498,7 @@ def test_sim_run_batch_equals_single_runs_and_isolates_failures():
     import json
 
     from uvs import _core
-    from uvs.control import _urdf_text
+    from uvs.sweep.run import _urdf_text
 
     sc = scenarios.load("wang-liu-circle")
     urdf = _urdf_text(sc)
