@@ -14,12 +14,18 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import tempfile
 import time
 from pathlib import Path
 
 from uvs import scenarios
 from uvs.sweep import sweep
+
+
+def _cpu() -> float:
+    r = resource.getrusage(resource.RUSAGE_SELF)
+    return r.ru_utime + r.ru_stime
 
 
 def _load() -> str:
@@ -40,7 +46,9 @@ def main() -> None:
         for name in names:
             before = _load()
             p = Path(tmp) / f"{name}-local.parquet"
+            c0 = _cpu()
             s = sweep(name, n=args.n, seed=1, out=p, workers=args.workers)
+            cpu = (_cpu() - c0) / s["ran"]
             rate = 60 * s["ran"] / s["wall_s"]
             rec = {
                 "scenario": name,
@@ -51,6 +59,8 @@ def main() -> None:
                 "rejected": s["rejected"],
                 "wall_s": round(s["wall_s"], 2),
                 "runs_per_min": round(rate),
+                "cpu_ms_per_run": round(1e3 * cpu, 1),
+                "runs_per_min_if_2_cores_free": round(120 / cpu),
                 "load_before": before,
                 "load_after": _load(),
             }
