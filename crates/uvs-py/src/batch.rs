@@ -6,7 +6,8 @@ use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 use uvs_core::sim::batch::{run_batch, Job};
-use uvs_core::sim::runner::Metrics;
+use uvs_core::sim::metrics::Metrics;
+use uvs_core::sim::runner;
 use uvs_core::sim::scenario::Scenario;
 
 /// The metrics of one run as the dict `sim_run` returns (same keys).
@@ -58,9 +59,15 @@ fn sim_run_batch<'py>(
     let results = py.detach(|| -> Result<_, String> {
         let mut parsed = Vec::with_capacity(scenarios.len());
         for (i, json) in scenarios.iter().enumerate() {
-            let s: Scenario =
-                serde_json::from_str(json).map_err(|e| format!("scenarios[{i}]: scenario: {e}"))?;
-            s.validate().map_err(|e| format!("scenarios[{i}]: {e}"))?;
+            let s = Scenario::from_json(json).map_err(|e| format!("scenarios[{i}]: {e}"))?;
+            let d = duration.unwrap_or(s.duration_s);
+            if (d / s.dt).round() > runner::MAX_STEPS as f64 {
+                return Err(format!(
+                    "scenarios[{i}]: duration: {d} s is more than {} control periods of {} s",
+                    runner::MAX_STEPS,
+                    s.dt
+                ));
+            }
             parsed.push(s);
         }
         let jobs: Vec<Job<'_>> = parsed

@@ -4,10 +4,12 @@
 //!
 //! Every run is a pure function of its scenario (seeded by `scenario.seed`), so a batch's
 //! results do not depend on the number of threads or on scheduling: `results[i]` is the run of
-//! `jobs[i]`, bit for bit the same as [`runner::run_metrics`] called alone.
+//! `jobs[i]`, bit for bit the metrics of [`runner::run`] called alone.
 
-use super::runner::{self, Metrics};
+use super::metrics::Metrics;
+use super::runner;
 use super::scenario::Scenario;
+use crate::control::registry::Registry;
 use crate::error::{Result, UvsError};
 use rayon::prelude::*;
 use std::panic::{catch_unwind, AssertUnwindSafe};
@@ -24,9 +26,9 @@ pub struct Job<'a> {
 /// The outcome of one run: its metrics, or the error (or panic) message.
 pub type JobResult = std::result::Result<Metrics, String>;
 
-fn run_one(job: &Job<'_>) -> JobResult {
+fn run_one(job: &Job<'_>, registry: &Registry) -> JobResult {
     match catch_unwind(AssertUnwindSafe(|| {
-        runner::run_metrics(job.scenario, job.urdf, job.duration)
+        runner::run_with(job.scenario, job.urdf, job.duration, registry, false).map(|o| o.metrics)
     })) {
         Ok(Ok(m)) => Ok(m),
         Ok(Err(e)) => Err(e.to_string()),
@@ -41,9 +43,19 @@ fn run_one(job: &Job<'_>) -> JobResult {
     }
 }
 
-/// Runs every job on a pool of `threads` threads (0: one per core) and returns one result per
-/// job, in order. Fails only when `threads` is unusable or the pool cannot be built.
+/// Runs every job with the built-in laws on a pool of `threads` threads (0: one per core) and
+/// returns one result per job, in order. Fails only when `threads` is unusable or the pool
+/// cannot be built.
 pub fn run_batch(jobs: &[Job<'_>], threads: usize) -> Result<Vec<JobResult>> {
+    run_batch_with(jobs, threads, &Registry::builtin())
+}
+
+/// [`run_batch`] with the laws of `registry`.
+pub fn run_batch_with(
+    jobs: &[Job<'_>],
+    threads: usize,
+    registry: &Registry,
+) -> Result<Vec<JobResult>> {
     if threads > 1024 {
         return Err(UvsError::Domain {
             arg: "threads",
@@ -51,7 +63,7 @@ pub fn run_batch(jobs: &[Job<'_>], threads: usize) -> Result<Vec<JobResult>> {
         });
     }
     if threads == 1 || jobs.len() <= 1 {
-        return Ok(jobs.iter().map(run_one).collect());
+        return Ok(jobs.iter().map(|j| run_one(j, registry)).collect());
     }
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
@@ -62,7 +74,7 @@ pub fn run_batch(jobs: &[Job<'_>], threads: usize) -> Result<Vec<JobResult>> {
     Ok(pool.install(|| {
         jobs.par_iter()
             .with_max_len(1)
-            .map(run_one)
+            .map(|j| run_one(j, registry))
             .collect::<Vec<_>>()
     }))
 }
