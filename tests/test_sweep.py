@@ -178,9 +178,11 @@ def test_camera_geometry_orbits_about_the_target(tmp_path):
 orbit_rad = { uniform = [0.2, 0.5] }
 distance_scale = { uniform = [0.8, 1.2] }
 focal_scale = { uniform = [0.7, 1.3] }
+principal_point_px = { uniform = [-20.0, 20.0] }
 start_offset_px = { uniform = [5.0, 30.0] }
 """
     env = Envelope.load(_env_file(tmp_path, text))
+    pp = uvs.sweep.schema_supports("camera.cx")
     env.check(["wang-liu"])
     base = env.base
     arm = arm_of(base)
@@ -208,9 +210,14 @@ start_offset_px = { uniform = [5.0, 30.0] }
         # Rigid rotation and scaling about the target: it stays on the same pixel up to zoom
         # about the principal point.
         px0, px = cam0.project(m[:1])[0], cam.project(m[:1])[0]
-        ctr = np.array([cam.cx, cam.cy])
-        assert np.allclose(px - ctr, (px0 - ctr) * v["geometry.focal_scale"], atol=1e-6)
+        ctr0, ctr = np.array([cam0.cx, cam0.cy]), np.array([cam.cx, cam.cy])
+        assert np.allclose(px - ctr, (px0 - ctr0) * v["geometry.focal_scale"], atol=1e-6)
         assert math.isclose(cam.fy, cam0.fy * v["geometry.focal_scale"], rel_tol=1e-12)
+        assert math.isclose(cam.fx, cam0.fx * v["geometry.focal_scale"], rel_tol=1e-12)
+        # The principal point moves by the drawn offsets once the schema has camera.cx/cy.
+        dx, dy = v["geometry.cx_offset_px"], v["geometry.cy_offset_px"]
+        assert np.allclose(ctr - ctr0, [dx, dy] if pp else [0.0, 0.0])
+        assert (("cx" in c) == pp) and (any("principal" in u for u in env.unapplied) != pp)
         # Start offset: the circle's t = 0 point is the drawn distance from the start image.
         tr = d.scenarios["wang-liu"]["trajectory"]
         yd0 = np.array([tr["center_px"][0], tr["center_px"][1] - tr["radius_px"]])
@@ -534,3 +541,29 @@ def test_pybullet_plant_runs_in_worker_processes(tmp_path):
     for r in rows:
         assert r["status"] == "ok", r["error"]
         assert r["steps"] == 200 and r["frames"] > 0 and math.isfinite(r["rms_px_last"])
+
+
+def test_python_geometry_of_a_draw_matches_the_rust_plant(tmp_path):
+    """The rejection checks see what the Rust plant sees: the drawn camera and the arm's marker
+    at the start project to the corners of the first logged step."""
+    for base in ("leite-translation", "wang-liu-circle"):
+        text = f"""base = "{base}"
+[geometry]
+orbit_rad = {{ uniform = [0.0, 0.5] }}
+distance_scale = {{ uniform = [0.8, 1.2] }}
+roll_rad = {{ uniform = [-3.0, 3.0] }}
+focal_scale = {{ uniform = [0.7, 1.3] }}
+principal_point_px = {{ uniform = [-20.0, 20.0] }}
+"""
+        env = Envelope.load(_env_file(tmp_path, text, f"{base}.toml"))
+        kind = env.base["controller"]["kind"]
+        env.check([kind])
+        accepted = [d for d in (env.draw(8, i, [kind]) for i in range(6)) if d.rejected is None]
+        assert len(accepted) >= 3
+        for d in accepted[:3]:
+            sc = d.scenarios[kind]
+            arm = arm_of(sc)
+            ours = Camera.from_config(sc["camera"]).project(arm.marker_world(arm.q0))[1:]
+            logs, _ = uvs.run_rust(sc, 0.01)
+            theirs = np.asarray(logs["corners"])[0].reshape(4, 2)
+            assert np.allclose(ours, theirs, atol=1e-6), (base, d.draw_id, ours, theirs)

@@ -272,23 +272,34 @@ def _flatten_params(table: Mapping, prefix: str = "") -> dict[str, Any]:
     return out
 
 
+#: Keys the schema may require together (a probe sets the whole group).
+_KEY_GROUPS = {
+    "camera.fx": ("camera.fx", "camera.fy"),
+    "camera.fy": ("camera.fx", "camera.fy"),
+    "camera.cx": ("camera.cx", "camera.cy"),
+    "camera.cy": ("camera.cx", "camera.cy"),
+}
+_PROBE_VALUES = {
+    "camera.fx": 500.0,
+    "camera.fy": 500.0,
+    "camera.cx": 320.0,
+    "camera.cy": 240.0,
+    "camera.drop_rate": 0.1,
+}
+
+
 @cache
-def _schema_accepts(key: str, value_json: str) -> bool:
-    """Whether the scenario schema accepts ``key`` (probed on a built-in scenario)."""
+def schema_supports(key: str) -> bool:
+    """Whether `uvs.scenarios.validate` accepts ``key`` (e.g. ``camera.cx`` once the schema
+    gains explicit intrinsics), probed on a built-in scenario with the keys it goes with."""
     base = scenarios.load("wang-liu-circle")
-    _set(base, key, json.loads(value_json))
+    for k in _KEY_GROUPS.get(key, (key,)):
+        _set(base, k, _PROBE_VALUES.get(k, 1.0))
     try:
         scenarios.validate(base)
     except ValueError:
         return False
     return True
-
-
-def schema_supports(key: str) -> bool:
-    """Whether `uvs.scenarios.validate` accepts ``key`` (e.g. ``camera.cx`` once the schema
-    gains explicit intrinsics)."""
-    probe = {"camera.drop_rate": 0.1, "camera.fx": 500.0, "camera.fy": 500.0}
-    return _schema_accepts(key, json.dumps(probe.get(key, 320.0)))
 
 
 # --- cameras ---------------------------------------------------------------------------------
@@ -416,14 +427,13 @@ def _rpy(r: float, p: float, y: float) -> np.ndarray:
 
 
 def _urdf_path(r: Mapping) -> str:
-    from uvs.robots import gen3_urdf
+    """The URDF file of ``[robot]`` (``urdf``: a built-in name or a path)."""
+    from uvs.robots.urdf_tools import resolve_urdf
 
     name = r.get("urdf")
-    if name is None:
-        return str(gen3_urdf(r.get("variant") or "kinova"))
-    if name in ("gen3", "gen3-seed"):
-        return str(gen3_urdf("kinova" if name == "gen3" else "seed"))
-    return str(name)
+    if name is None:  # a scenario written before `urdf` (normalisation folds `variant` into it)
+        name = "gen3-seed" if r.get("variant") == "seed" else "gen3"
+    return str(resolve_urdf(name))
 
 
 def arm_of(sc: Mapping) -> Arm:

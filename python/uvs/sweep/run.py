@@ -493,11 +493,10 @@ def _progress(enabled: bool, total: int):
 
 
 def _urdf_text(sc: dict) -> str:
-    """The URDF text of a scenario's robot (``robot.urdf``: a built-in name or a path; earlier
-    scenarios: ``robot.variant``)."""
-    from uvs.sweep.envelope import _urdf_path
+    """The URDF text of a scenario's robot (``robot.urdf``: a built-in name or a path)."""
+    from uvs.scenarios import urdf_text
 
-    return Path(_urdf_path(sc["robot"])).read_text()
+    return urdf_text(sc)
 
 
 def _rust_batch(jsons: list[str], urdfs: list[str], duration: float, threads: int) -> list:
