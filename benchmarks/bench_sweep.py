@@ -1,12 +1,13 @@
 """Throughput of `uvs sweep` on the Rust plant (docs/benchmarks.md, "Sweeps").
 
-    python benchmarks/bench_sweep.py [--n 1000] [--workers 2] [--ray] [--json FILE]
+    python benchmarks/bench_sweep.py [--n 1000] [--workers 2] [--ray] [--baseline 100] [--json FILE]
 
 For each built-in scenario: its default envelope (20-s runs, the scenario's controller), ``n``
 accepted draws on the local backend, timed end to end by the sweep itself (drawing and checking
 every draw, the runs, writing Parquet). With ``--ray``, the same work on a local Ray cluster
 (127.0.0.1), timed with and without starting the cluster. Prints runs per minute and the load
-average before and after each measurement.
+average before and after each measurement. ``--baseline K``: first, K 20-s runs of each scenario
+through ``uvs.run_rust`` (one thread, full logs) for comparison.
 """
 
 from __future__ import annotations
@@ -38,10 +39,32 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--ray", action="store_true")
     ap.add_argument("--only", help="one scenario")
+    ap.add_argument("--baseline", type=int, default=0, help="also time this many uvs.run_rust")
     ap.add_argument("--json")
     args = ap.parse_args()
     names = [args.only] if args.only else scenarios.names()
     out = []
+    if args.baseline:
+        import uvs
+
+        for name in names:
+            sc = scenarios.load(name)
+            before = _load()
+            c0, t0 = _cpu(), time.perf_counter()
+            for i in range(args.baseline):
+                uvs.run_rust({**sc, "seed": i}, 20.0)
+            wall, cpu = time.perf_counter() - t0, _cpu() - c0
+            rec = {
+                "scenario": name,
+                "backend": "run_rust, one thread",
+                "runs": args.baseline,
+                "runs_per_min": round(60 * args.baseline / wall),
+                "cpu_ms_per_run": round(1e3 * cpu / args.baseline, 1),
+                "load_before": before,
+                "load_after": _load(),
+            }
+            print(json.dumps(rec), flush=True)
+            out.append(rec)
     with tempfile.TemporaryDirectory() as tmp:
         for name in names:
             before = _load()
