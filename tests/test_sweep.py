@@ -546,7 +546,13 @@ def test_pybullet_plant_runs_in_worker_processes(tmp_path):
 def test_python_geometry_of_a_draw_matches_the_rust_plant(tmp_path):
     """The rejection checks see what the Rust plant sees: the drawn camera and the arm's marker
     at the start project to the corners of the first logged step."""
-    for base in ("leite-translation", "wang-liu-circle"):
+    for base in (
+        "leite-translation",
+        "wang-liu-circle",
+        "gen3-7dof-wang-liu",
+        "iiwa-ibvs",
+        "arm3-wang-liu",
+    ):
         text = f"""base = "{base}"
 [geometry]
 orbit_rad = {{ uniform = [0.0, 0.5] }}

@@ -72,6 +72,8 @@ GEOMETRY_KEYS = (
 )
 
 CONTROLLER_KINDS = ("leite", "wang-liu", "ibvs")
+#: The built-in scenario whose gains a controller gets when the envelope gives none.
+_CANONICAL = {"leite": "leite-translation", "wang-liu": "wang-liu-circle", "ibvs": "ibvs-baseline"}
 _KIND_ALIASES = {"wang_liu": "wang-liu", "wangliu": "wang-liu"}
 
 REJECT_CAUSES = ("out_of_view", "path_leaves_image", "unreachable")
@@ -638,7 +640,7 @@ class Envelope:
             return _copy(self.base["controller"])
         if kind in self._builtin_sections:
             return _copy(self._builtin_sections[kind])
-        for n in scenarios.names():
+        for n in [_CANONICAL[kind], *scenarios.names()]:
             sc = scenarios.load(n)
             if sc["controller"]["kind"] == kind:
                 self._builtin_sections[kind] = sc["controller"]
