@@ -51,13 +51,18 @@ def main() -> None:
             sc = scenarios.load(name)
             before = _load()
             c0, t0 = _cpu(), time.perf_counter()
+            errors = 0
             for i in range(args.baseline):
-                uvs.run_rust({**sc, "seed": i}, 20.0)
+                try:
+                    uvs.run_rust({**sc, "seed": i}, 20.0)
+                except uvs.ControllerError:  # a run that fails is still a run
+                    errors += 1
             wall, cpu = time.perf_counter() - t0, _cpu() - c0
             rec = {
                 "scenario": name,
                 "backend": "run_rust, one thread",
                 "runs": args.baseline,
+                "errors": errors,
                 "runs_per_min": round(60 * args.baseline / wall),
                 "cpu_ms_per_run": round(1e3 * cpu / args.baseline, 1),
                 "load_before": before,
