@@ -9,6 +9,7 @@ mod batch;
 mod convert;
 mod dynamics;
 mod gen3;
+mod identify;
 mod leite;
 mod sim;
 mod wang_liu;
@@ -18,6 +19,7 @@ mod wang_liu;
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     gen3::register(m)?;
+    identify::register(m)?;
     leite::register(m)?;
     sim::register(m)?;
     batch::register(m)?;

@@ -284,6 +284,13 @@ impl ScenarioController {
         &self.tau[..self.n]
     }
 
+    /// The law's current estimate of the dynamic parameters (10 per body, the URDF model's
+    /// order and joint convention), empty if it adapts none ([`Servo::dynamics_estimate`]).
+    /// For comparisons with offline identification.
+    pub fn dynamics_estimate(&self) -> &[f64] {
+        self.servo.dynamics_estimate()
+    }
+
     /// Names of the camera estimates of the telemetry.
     pub fn estimate_names(&self) -> &'static [&'static str] {
         self.servo.estimate_names()

@@ -182,6 +182,9 @@ impl Servo for LeiteServo {
     fn estimate_names(&self) -> &'static [&'static str] {
         &ESTIMATE_NAMES
     }
+    fn dynamics_estimate(&self) -> &[f64] {
+        &self.ctl.state().a_d
+    }
 
     fn step(
         &mut self,
