@@ -461,15 +461,18 @@ fn wl_projection_error<'py>(
     Ok(to_py_vector(py, &e))
 }
 
+/// The potential's parameters; `gamma_name` is the caller's name of γ (`gamma` in the potential
+/// functions, `gamma_u` in the controller, where `gamma` is Γ).
 fn potential_params(
     eta: &Bound<'_, PyAny>,
     gamma: &Bound<'_, PyAny>,
+    gamma_name: &str,
     epsilon: &Bound<'_, PyAny>,
     phi: &Bound<'_, PyAny>,
 ) -> PyResult<wl::PotentialParams> {
     wl::PotentialParams::new(
         scalar("eta", eta)?,
-        scalar("gamma", gamma)?,
+        scalar(gamma_name, gamma)?,
         scalar("epsilon", epsilon)?,
         scalar("phi", phi)?,
     )
@@ -494,7 +497,7 @@ fn wl_potential_gradient<'py>(
     epsilon: &Bound<'py, PyAny>,
     phi: &Bound<'py, PyAny>,
 ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-    let pp = potential_params(eta, gamma, epsilon, phi)?;
+    let pp = potential_params(eta, gamma, "gamma", epsilon, phi)?;
     Ok(to_py_vector(
         py,
         &wl::potential::potential_gradient(&pp, &theta_arg("theta", theta)?),
@@ -510,7 +513,7 @@ fn wl_potential_value(
     epsilon: &Bound<'_, PyAny>,
     phi: &Bound<'_, PyAny>,
 ) -> PyResult<f64> {
-    let pp = potential_params(eta, gamma, epsilon, phi)?;
+    let pp = potential_params(eta, gamma, "gamma", epsilon, phi)?;
     Ok(wl::potential::potential_value(
         &pp,
         &theta_arg("theta", theta)?,
@@ -667,7 +670,7 @@ impl PyWangLiu {
                 b1: b1v,
                 b2: theta_diag("b2", b2)?,
             },
-            potential: potential_params(eta, gamma_u, epsilon, phi)?,
+            potential: potential_params(eta, gamma_u, "gamma_u", epsilon, phi)?,
             pinv: wl::PinvConfig {
                 damping_band,
                 singular_tol,
