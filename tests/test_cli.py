@@ -14,6 +14,7 @@ import pytest
 from rerun.chunk import RrdReader
 
 import uvs
+import uvs.lab
 from uvs.cli import SUMMARY_KEYS
 
 CLI = [sys.executable, "-m", "uvs.cli"]

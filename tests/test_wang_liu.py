@@ -332,6 +332,15 @@ def test_controller_class_matches_the_kernels():
         wl.WangLiuKinematics(
             k, n, m34, theta_hat, 1.5, 3.0, 0.0, 0.7, 1e3, 1e-3, 0.0, 1.0, 1.0, 2.0, 1.0, law="x"
         )
+    # the potential's gamma is `gamma_u` here (`gamma` is Γ): the error names the argument
+    with pytest.raises(ValueError, match="^gamma_u:"):
+        wl.WangLiuKinematics(
+            k, n, m34, theta_hat, 1.5, 3.0, 0.0, 0.7, 1e3, 1e-3, 0.0, 1.0, "x", 2.0, 1.0
+        )
+    with pytest.raises(ValueError, match="^gamma:"):
+        wl.WangLiuKinematics(
+            k, n, m34, theta_hat, 1.5, 3.0, 0.0, 0.7, "x", 1e-3, 0.0, 1.0, 1.0, 2.0, 1.0
+        )
 
 
 def test_estimator_class_extrapolates_a_ramp():
