@@ -195,3 +195,23 @@ def test_cli_excites_identifies_and_compares_with_a_scenario(tmp_path, capsys):
     back, meta = ident.read_parquet(log)
     assert meta["scenario"] == "leite-translation" and back["phi_hat"].shape[1] == 40
     assert main(["identify"]) == 2
+
+
+def test_identify_reads_the_logs_of_uvs_run(tmp_path):
+    """`uvs run --logs` and `uvs identify` speak the same Parquet: a Rust-plant run's log (every
+    10th period) is read and identified, predicting held-out torques well."""
+    from uvs.cli import main
+
+    logs = tmp_path / "run.parquet"
+    assert (
+        main(
+            ["run", "leite-translation", "--plant", "rust", "--duration", "6", "--logs", str(logs)]
+        )
+        == 0
+    )
+    back, meta = ident.read_parquet(logs)
+    assert back["q"].shape[1] == back["tau"].shape[1] == 4 and meta["dof"] == 4
+    out = tmp_path / "id.json"
+    assert main(["identify", str(logs), "--out", str(out)]) == 0
+    d = json.loads(out.read_text())
+    assert d["holdout_error_total"] < 0.02

@@ -466,14 +466,25 @@ def write_parquet(logs: Mapping, path: str | os.PathLike, metadata: Mapping | No
 
 
 def read_parquet(path: str | os.PathLike) -> tuple[dict, dict]:
-    """Reads a log written by :func:`write_parquet`: (logs, metadata)."""
+    """Reads a log written by :func:`write_parquet`, or the ``--logs`` file of ``uvs run``
+    (`uvs.results.save_logs`, named columns ``q.joint_1``, …): (logs, metadata)."""
     import pyarrow.parquet as pq
+
+    from uvs import results
 
     p = Path(path)
     if not p.is_file():
         raise ValueError(f"logs: no such file: {p}")
     table = pq.read_table(str(p))
-    meta = json.loads((table.schema.metadata or {}).get(_META_KEY, b"{}"))
+    raw = table.schema.metadata or {}
+    if raw.get(b"uvs") == results.FORMAT.encode():
+        run_logs, info = results.load_logs(p)
+        missing = [c for c in ("t", "q", "dq", "tau") if c not in run_logs]
+        if missing:
+            raise ValueError(f"logs: {p} has no channel {missing[0]!r}")
+        logs = {c: np.asarray(run_logs[c], np.float64) for c in ("t", "q", "dq", "tau")}
+        return logs, {"dof": logs["q"].shape[1], "run": info}
+    meta = json.loads(raw.get(_META_KEY, b"{}"))
     names = table.column_names
     if "t" not in names:
         raise ValueError(f"logs: {p} has no column 't'")
