@@ -115,15 +115,14 @@ impl MetricsAccumulator {
         }
     }
 
-    /// Records period `step`; returns its `(error_px, area_error)`.
-    pub fn record(
-        &mut self,
-        step: usize,
-        px: &[Vector2<f64>; 4],
-        desired: &[f64],
-        tau: &[f64],
-    ) -> (f64, f64) {
-        let (err, area_err) = Self::tracking_error(self.features, px, desired);
+    /// The first period of the last 20 % (from which the tracking error counts).
+    pub fn last_from(&self) -> usize {
+        self.last_from
+    }
+
+    /// Records the torques of a period before the last 20 % (the only statistics such a period
+    /// contributes).
+    pub fn record_torques(&mut self, tau: &[f64]) {
         let lim = &self.tau_limit[..self.n];
         for t in tau {
             self.m.max_abs_torque = self.m.max_abs_torque.max(t.abs());
@@ -142,6 +141,18 @@ impl MetricsAccumulator {
         {
             self.m.saturated_steps += 1;
         }
+    }
+
+    /// Records period `step`; returns its `(error_px, area_error)`.
+    pub fn record(
+        &mut self,
+        step: usize,
+        px: &[Vector2<f64>; 4],
+        desired: &[f64],
+        tau: &[f64],
+    ) -> (f64, f64) {
+        let (err, area_err) = Self::tracking_error(self.features, px, desired);
+        self.record_torques(tau);
         if step >= self.last_from {
             self.sq_sum += err * err;
             self.n_last += 1;

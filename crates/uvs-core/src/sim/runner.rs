@@ -354,6 +354,7 @@ pub fn run_with(
     let feat_w = features.width();
     let est_w = ctl.estimate_names().len();
     let mut acc = MetricsAccumulator::new(features, steps, ctl.tau_limit())?;
+    let last_from = acc.last_from();
 
     let n_log = if log { steps / s.log_every + 1 } else { 0 };
     let mk = |name: &'static str, width: usize| Channel {
@@ -380,7 +381,15 @@ pub fn run_with(
     let wall = Instant::now();
     for step in 0..steps {
         let t = step as f64 * dt;
-        let corners = plant.marker_corners()?;
+        let logging = log && step % s.log_every == 0;
+        // The marker's pose is needed for a camera frame, the logs and the tracking metrics (the
+        // last 20 %); the other periods only count torques (a metrics-only sweep skips the FK).
+        let need_image = camsim.due(t) || logging || step >= last_from;
+        let corners = if need_image {
+            plant.marker_corners()?
+        } else {
+            [nalgebra::Vector3::zeros(); 4]
+        };
         if camsim.due(t) {
             camsim.capture(t, &corners);
             acc.frame_captured();
@@ -402,9 +411,13 @@ pub fn run_with(
             &dq[..n],
             frame.as_ref().map(|f| (f.t_capture, &f.corners)),
         )?);
+        if !need_image {
+            acc.record_torques(&tau[..n]);
+            plant.step(&tau[..n], dt)?;
+            continue;
+        }
         // True (noise-free, current) image of the marker for the metrics.
         let px = corners.map(|c| camsim.camera.project(&c).unwrap_or_else(Vector2::zeros));
-        let logging = log && step % s.log_every == 0;
         let (err, area_err) = acc.record(step, &px, ctl.last_telemetry().desired(), &tau[..n]);
         if logging {
             let tel = ctl.telemetry();

@@ -31,6 +31,43 @@ use crate::error::{Result, UvsError};
 /// Largest rank of `Q̂` for points on one rigid link (the dimension of a twist).
 pub const MAX_RANK: usize = 6;
 
+/// Eigen-decomposition `(values, vectors)` of the padded Gram matrix whose used block is `m×m`:
+/// closed form for `m ≤ 2` (one feature point: the 2×2 Gram of the right inverse — a Jacobi
+/// rotation, exact to rounding), nalgebra's symmetric QR iteration otherwise. The padded
+/// directions `j ≥ m` are unit vectors with the padding value.
+fn gram_eigen(
+    g: &SMatrix<f64, N_MAX, N_MAX>,
+    m: usize,
+) -> Result<(SVector<f64, N_MAX>, SMatrix<f64, N_MAX, N_MAX>)> {
+    if m <= 2 {
+        let mut vals = SVector::<f64, N_MAX>::zeros();
+        let mut vecs = SMatrix::<f64, N_MAX, N_MAX>::identity();
+        for j in m..N_MAX {
+            vals[j] = g[(j, j)];
+        }
+        if m == 1 {
+            vals[0] = g[(0, 0)];
+        } else if m == 2 {
+            let (a, b, c) = (g[(0, 0)], g[(0, 1)], g[(1, 1)]);
+            let th = 0.5 * (2.0 * b).atan2(a - c);
+            let (s, co) = th.sin_cos();
+            let mean = 0.5 * (a + c);
+            let r = (0.5 * (a - c)).hypot(b);
+            vals[0] = mean + r;
+            vals[1] = mean - r;
+            vecs[(0, 0)] = co;
+            vecs[(1, 0)] = s;
+            vecs[(0, 1)] = -s;
+            vecs[(1, 1)] = co;
+        }
+        return Ok((vals, vecs));
+    }
+    let e = SymmetricEigen::try_new(*g, f64::EPSILON, 1000).ok_or(UvsError::Singular {
+        what: "eigen-decomposition of the Gram matrix failed",
+    })?;
+    Ok((e.eigenvalues, e.eigenvectors))
+}
+
 /// Regularisation settings of [`Pinv`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PinvConfig {
@@ -145,38 +182,33 @@ impl Pinv {
         for a in m..N_MAX {
             g[(a, a)] = 2.0 * trace;
         }
-        let eig = SymmetricEigen::try_new(g, f64::EPSILON, 1000).ok_or(UvsError::Singular {
-            what: "eigen-decomposition of the Gram matrix failed",
-        })?;
+        let eig = gram_eigen(&g, m)?;
         // The eigen-directions of the used block, and which of them the structural rank drops.
         let mut used = [false; N_MAX];
         let mut dropped = [false; N_MAX];
         for (j, u) in used.iter_mut().enumerate() {
             let mut w = 0.0;
             for a in 0..m {
-                w += eig.eigenvectors[(a, j)] * eig.eigenvectors[(a, j)];
+                w += eig.1[(a, j)] * eig.1[(a, j)];
             }
             *u = w > 0.5;
         }
         let n_used = used.iter().filter(|u| **u).count();
         let lmax_all = (0..N_MAX)
             .filter(|j| used[*j])
-            .map(|j| eig.eigenvalues[j])
+            .map(|j| eig.0[j])
             .fold(0.0f64, f64::max);
         for _ in MAX_RANK..n_used {
             let mut jmin = None;
             for j in 0..N_MAX {
-                if used[j]
-                    && !dropped[j]
-                    && jmin.is_none_or(|i: usize| eig.eigenvalues[j] < eig.eigenvalues[i])
-                {
+                if used[j] && !dropped[j] && jmin.is_none_or(|i: usize| eig.0[j] < eig.0[i]) {
                     jmin = Some(j);
                 }
             }
             // Only a direction that is numerically null (below the damping band) is the
             // structural one; a genuinely full-rank Q̂ keeps all its directions.
             if let Some(j) = jmin {
-                let ratio = (eig.eigenvalues[j].max(0.0) / lmax_all).sqrt();
+                let ratio = (eig.0[j].max(0.0) / lmax_all).sqrt();
                 if ratio < cfg.damping_band {
                     dropped[j] = true;
                 }
@@ -186,7 +218,7 @@ impl Pinv {
         let mut lmax = 0.0f64;
         for j in 0..N_MAX {
             if used[j] && !dropped[j] {
-                let l = eig.eigenvalues[j].max(0.0);
+                let l = eig.0[j].max(0.0);
                 lmin = lmin.min(l);
                 lmax = lmax.max(l);
             }
@@ -204,8 +236,8 @@ impl Pinv {
         }
         let s0sq = cfg.damping_band * cfg.damping_band * lmax;
         self.mu2 = (s0sq - lmin).max(0.0);
-        self.evals = eig.eigenvalues;
-        self.evecs = eig.eigenvectors;
+        self.evals = eig.0;
+        self.evecs = eig.1;
         self.dropped = dropped;
         self.m = m;
         self.tall = tall;
