@@ -2,30 +2,13 @@
 //! for the whole batch (`uvs_core::sim::batch`). Metrics only; a run that fails is its error
 //! message, never an exception.
 
+use crate::sim::metrics_dict;
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
-use pyo3::types::{PyDict, PyList};
+use pyo3::types::PyList;
 use uvs_core::sim::batch::{run_batch, Job};
-use uvs_core::sim::metrics::Metrics;
 use uvs_core::sim::runner;
 use uvs_core::sim::scenario::Scenario;
-
-/// The metrics of one run as the dict `sim_run` returns (same keys).
-fn metrics_dict<'py>(py: Python<'py>, m: &Metrics) -> PyResult<Bound<'py, PyDict>> {
-    let md = PyDict::new(py);
-    md.set_item("rms_px_last", m.rms_px_last)?;
-    md.set_item("max_px_last", m.max_px_last)?;
-    md.set_item("area_err_rel_last", m.area_err_rel_last)?;
-    md.set_item("max_abs_torque", m.max_abs_torque)?;
-    md.set_item("torque_within_limits", m.torque_within_limits)?;
-    md.set_item("saturated_steps", m.saturated_steps)?;
-    md.set_item("steps", m.steps)?;
-    md.set_item("frames", m.frames)?;
-    md.set_item("frames_lost", m.frames_not_visible)?;
-    md.set_item("wall_s", m.wall_s)?;
-    md.set_item("realtime_factor", m.realtime_factor)?;
-    Ok(md)
-}
 
 /// Runs `scenarios` (JSON documents) on the Rust plant, `urdfs[i]` the URDF text of
 /// `scenarios[i]`'s robot, for `duration` s each (default: each scenario's), on `threads`

@@ -326,7 +326,8 @@ pub struct SimMetrics {
     features: Features,
 }
 
-fn metrics_dict<'py>(py: Python<'py>, m: &Metrics) -> PyResult<Bound<'py, PyDict>> {
+/// The metrics of one run as a dict (the keys of `sim_run`, `SimMetrics.summary`, the batch).
+pub(crate) fn metrics_dict<'py>(py: Python<'py>, m: &Metrics) -> PyResult<Bound<'py, PyDict>> {
     let md = PyDict::new(py);
     md.set_item("rms_px_last", m.rms_px_last)?;
     md.set_item("max_px_last", m.max_px_last)?;

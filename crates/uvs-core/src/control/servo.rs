@@ -150,6 +150,52 @@ impl Desired {
     }
 }
 
+/// The image side every point law shares: the desired points at `t`, the `k` image points of
+/// a frame, and the desired features for the telemetry (fixed storage, allocation-free).
+#[derive(Debug, Clone)]
+pub struct PointReference {
+    pub desired: Desired,
+    pub k: usize,
+    pub pts: [Vector2<f64>; K_MAX],
+    pub yd: [Vector2<f64>; K_MAX],
+    pub ydd: [Vector2<f64>; K_MAX],
+}
+
+impl PointReference {
+    pub fn new(desired: Desired, k: usize) -> Self {
+        PointReference {
+            desired,
+            k,
+            pts: [Vector2::zeros(); K_MAX],
+            yd: [Vector2::zeros(); K_MAX],
+            ydd: [Vector2::zeros(); K_MAX],
+        }
+    }
+
+    /// Updates the desired points for time `t` and extracts the frame's points (if any);
+    /// returns whether a frame was given (its points are then in `pts[..k]`).
+    pub fn update(&mut self, t: f64, frame: Option<&Frame<'_>>) -> Result<bool> {
+        self.desired.points(t, self.k, &mut self.yd, &mut self.ydd);
+        match frame {
+            Some(f) => {
+                corner_points(self.k, f.corners, &mut self.pts)?;
+                Ok(true)
+            }
+            None => Ok(false),
+        }
+    }
+
+    /// Writes the desired points into the telemetry's desired features.
+    pub fn report(&self, tel: &mut Telemetry) {
+        let mut d = [0.0; MAX_FEATURES];
+        for i in 0..self.k {
+            d[2 * i] = self.yd[i].x;
+            d[2 * i + 1] = self.yd[i].y;
+        }
+        tel.set_desired(&d[..2 * self.k]);
+    }
+}
+
 /// Everything a law reports after a step, in one typed struct (no per-kind accessors).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Telemetry {

@@ -5,14 +5,10 @@
 
 use super::IbvsController;
 use crate::control::registry::{normalize_as, parse_config, BuildContext, LawEntry};
-use crate::control::servo::{
-    check_joint_args, corner_points, Desired, Features, Frame, Servo, Telemetry,
-};
+use crate::control::servo::{check_joint_args, Features, Frame, PointReference, Servo, Telemetry};
 use crate::control::wang_liu::config::{feature_points, joint_gains};
 use crate::control::NullSpaceTask;
 use crate::error::{Result, UvsError};
-use crate::wang_liu::K_MAX;
-use nalgebra::Vector2;
 use serde::{Deserialize, Serialize};
 
 /// The registry entry.
@@ -93,12 +89,8 @@ fn build(ctx: &BuildContext<'_>, table: &toml::Table) -> Result<Box<dyn Servo>> 
     )?;
     Ok(Box::new(IbvsServo {
         ctl,
-        desired: ctx.desired,
-        k: g.points,
+        refs: PointReference::new(ctx.desired, g.points),
         n,
-        pts: [Vector2::zeros(); K_MAX],
-        yd: [Vector2::zeros(); K_MAX],
-        ydd: [Vector2::zeros(); K_MAX],
         tel: Telemetry::default(),
     }))
 }
@@ -106,12 +98,8 @@ fn build(ctx: &BuildContext<'_>, table: &toml::Table) -> Result<Box<dyn Servo>> 
 /// [`IbvsController`] behind [`Servo`].
 pub struct IbvsServo {
     ctl: IbvsController,
-    desired: Desired,
-    k: usize,
+    refs: PointReference,
     n: usize,
-    pts: [Vector2<f64>; K_MAX],
-    yd: [Vector2<f64>; K_MAX],
-    ydd: [Vector2<f64>; K_MAX],
     tel: Telemetry,
 }
 
@@ -130,7 +118,7 @@ impl Servo for IbvsServo {
         self.n
     }
     fn features(&self) -> Features {
-        Features::Points(self.k)
+        Features::Points(self.refs.k)
     }
 
     fn step(
@@ -142,26 +130,17 @@ impl Servo for IbvsServo {
         frame: Option<Frame<'_>>,
         tau: &mut [f64],
     ) -> Result<()> {
-        let (k, n) = (self.k, self.n);
+        let (k, n) = (self.refs.k, self.n);
         check_joint_args(n, t, dt, q, dq, tau)?;
-        self.desired.points(t, k, &mut self.yd, &mut self.ydd);
-        let sample = match frame {
-            Some(f) => {
-                corner_points(k, f.corners, &mut self.pts)?;
-                Some((f.t_capture, &self.pts[..k]))
-            }
-            None => None,
-        };
+        let r = &mut self.refs;
+        let sample = r
+            .update(t, frame.as_ref())?
+            .then(|| (frame.map_or(0.0, |f| f.t_capture), &r.pts[..k]));
         let out = self
             .ctl
-            .step(t, dt, q, dq, sample, &self.yd[..k], &self.ydd[..k])?;
+            .step(t, dt, q, dq, sample, &r.yd[..k], &r.ydd[..k])?;
         tau.copy_from_slice(&out.as_slice()[..n]);
-        let mut d = [0.0; 2 * K_MAX];
-        for i in 0..k {
-            d[2 * i] = self.yd[i].x;
-            d[2 * i + 1] = self.yd[i].y;
-        }
-        self.tel.set_desired(&d[..2 * k]);
+        self.refs.report(&mut self.tel);
         Ok(())
     }
 

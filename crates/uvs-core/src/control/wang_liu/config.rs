@@ -5,16 +5,14 @@
 
 use super::WangLiuController;
 use crate::control::registry::{normalize_as, parse_config, BuildContext, LawEntry};
-use crate::control::servo::{
-    check_joint_args, corner_points, Desired, Features, Frame, Servo, Telemetry,
-};
+use crate::control::servo::{check_joint_args, Features, Frame, PointReference, Servo, Telemetry};
 use crate::control::NullSpaceTask;
 use crate::error::{Result, UvsError};
 use crate::sim::camera::PinholeCamera;
 use crate::wang_liu::{
     m_from_theta, potential::singularity_measure, regressor_w, theta_from_m, AdaptiveLaw,
     AlphaBetaConfig, Dims, ImageVelocityEstimator, JointVector, PinvConfig, PotentialParams, Theta,
-    WangLiu, WangLiuGains, WangLiuModel, K_MAX, N_THETA,
+    WangLiu, WangLiuGains, WangLiuModel, N_THETA,
 };
 use nalgebra::{Matrix3, Matrix3x4, Rotation3, Vector2, Vector3};
 use serde::{Deserialize, Serialize};
@@ -245,13 +243,9 @@ fn build(ctx: &BuildContext<'_>, table: &toml::Table) -> Result<Box<dyn Servo>> 
         ctl,
         theta_true,
         phi_true: ctx.model.parameters().to_vec(),
-        desired: ctx.desired,
-        k,
+        refs: PointReference::new(ctx.desired, k),
         n,
         q: [0.0; crate::wang_liu::N_MAX],
-        pts: [Vector2::zeros(); K_MAX],
-        yd: [Vector2::zeros(); K_MAX],
-        ydd: [Vector2::zeros(); K_MAX],
         tel: Telemetry::default(),
     }))
 }
@@ -261,13 +255,9 @@ pub struct WangLiuServo {
     ctl: WangLiuController,
     theta_true: Theta,
     phi_true: Vec<f64>,
-    desired: Desired,
-    k: usize,
+    refs: PointReference,
     n: usize,
     q: [f64; crate::wang_liu::N_MAX],
-    pts: [Vector2<f64>; K_MAX],
-    yd: [Vector2<f64>; K_MAX],
-    ydd: [Vector2<f64>; K_MAX],
     tel: Telemetry,
 }
 
@@ -290,7 +280,7 @@ impl Servo for WangLiuServo {
         self.n
     }
     fn features(&self) -> Features {
-        Features::Points(self.k)
+        Features::Points(self.refs.k)
     }
     fn estimate_names(&self) -> &'static [&'static str] {
         &ESTIMATE_NAMES
@@ -308,27 +298,18 @@ impl Servo for WangLiuServo {
         frame: Option<Frame<'_>>,
         tau: &mut [f64],
     ) -> Result<()> {
-        let (k, n) = (self.k, self.n);
+        let (k, n) = (self.refs.k, self.n);
         check_joint_args(n, t, dt, q, dq, tau)?;
-        self.desired.points(t, k, &mut self.yd, &mut self.ydd);
-        let sample = match frame {
-            Some(f) => {
-                corner_points(k, f.corners, &mut self.pts)?;
-                Some((f.t_capture, &self.pts[..k]))
-            }
-            None => None,
-        };
+        let r = &mut self.refs;
+        let sample = r
+            .update(t, frame.as_ref())?
+            .then(|| (frame.map_or(0.0, |f| f.t_capture), &r.pts[..k]));
         let out = self
             .ctl
-            .step(t, dt, q, dq, sample, &self.yd[..k], &self.ydd[..k])?;
+            .step(t, dt, q, dq, sample, &r.yd[..k], &r.ydd[..k])?;
         tau.copy_from_slice(&out.as_slice()[..n]);
         self.q[..n].copy_from_slice(q);
-        let mut d = [0.0; 2 * K_MAX];
-        for i in 0..k {
-            d[2 * i] = self.yd[i].x;
-            d[2 * i + 1] = self.yd[i].y;
-        }
-        self.tel.set_desired(&d[..2 * k]);
+        self.refs.report(&mut self.tel);
         Ok(())
     }
 
