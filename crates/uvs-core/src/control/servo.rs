@@ -196,6 +196,93 @@ impl PointReference {
     }
 }
 
+/// Counts of the events a servo handled without stopping, since it was built. A law fills the
+/// ones that concern it; the scenario wrapper ([`crate::sim::runner::ScenarioController`])
+/// adds the law-independent ones (frame timing, joint samples, the joint-limit shield).
+/// Allocation-free, `Copy`; [`Events::merge`] adds two counts field by field.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Events {
+    /// Frames passed to the law's update.
+    pub frames_accepted: u64,
+    /// Frames rejected as repeated or out of order (capture time not after the last accepted).
+    pub frames_stale: u64,
+    /// Frames rejected as stamped in the future (capture time after the step's time).
+    pub frames_future: u64,
+    /// Frames rejected by the law's innovation gate (an outlier detection).
+    pub frames_outlier: u64,
+    /// Frames rejected as unusable (degenerate corners, a point behind the estimated camera).
+    pub frames_invalid: u64,
+    /// Times vision was lost (no accepted frame for longer than the law's timeout).
+    pub vision_lost: u64,
+    /// Control periods spent holding the arm without vision.
+    pub hold_steps: u64,
+    /// Control periods whose image Jacobian was too ill-conditioned for the plain inverse and
+    /// was regularised.
+    pub regularised_steps: u64,
+    /// Control periods in which a parameter projection or bound clipped the adaptation.
+    pub projection_steps: u64,
+    /// Control periods in which the adaptation was frozen (dead zone, hold, gate).
+    pub adaptation_frozen_steps: u64,
+    /// Joint samples rejected as physically impossible (replaced by the prediction).
+    pub joint_samples_rejected: u64,
+    /// Control periods in which the joint-limit shield changed a torque.
+    pub joint_limit_steps: u64,
+}
+
+impl Events {
+    /// Field names, in the order of [`Events::values`].
+    pub const NAMES: [&'static str; 12] = [
+        "frames_accepted",
+        "frames_stale",
+        "frames_future",
+        "frames_outlier",
+        "frames_invalid",
+        "vision_lost",
+        "hold_steps",
+        "regularised_steps",
+        "projection_steps",
+        "adaptation_frozen_steps",
+        "joint_samples_rejected",
+        "joint_limit_steps",
+    ];
+
+    /// The counts, in the order of [`Events::NAMES`].
+    pub fn values(&self) -> [u64; 12] {
+        [
+            self.frames_accepted,
+            self.frames_stale,
+            self.frames_future,
+            self.frames_outlier,
+            self.frames_invalid,
+            self.vision_lost,
+            self.hold_steps,
+            self.regularised_steps,
+            self.projection_steps,
+            self.adaptation_frozen_steps,
+            self.joint_samples_rejected,
+            self.joint_limit_steps,
+        ]
+    }
+
+    /// The field-by-field sum of two counts.
+    pub fn merge(&self, o: &Events) -> Events {
+        Events {
+            frames_accepted: self.frames_accepted + o.frames_accepted,
+            frames_stale: self.frames_stale + o.frames_stale,
+            frames_future: self.frames_future + o.frames_future,
+            frames_outlier: self.frames_outlier + o.frames_outlier,
+            frames_invalid: self.frames_invalid + o.frames_invalid,
+            vision_lost: self.vision_lost + o.vision_lost,
+            hold_steps: self.hold_steps + o.hold_steps,
+            regularised_steps: self.regularised_steps + o.regularised_steps,
+            projection_steps: self.projection_steps + o.projection_steps,
+            adaptation_frozen_steps: self.adaptation_frozen_steps + o.adaptation_frozen_steps,
+            joint_samples_rejected: self.joint_samples_rejected + o.joint_samples_rejected,
+            joint_limit_steps: self.joint_limit_steps + o.joint_limit_steps,
+        }
+    }
+}
+
 /// Everything a law reports after a step, in one typed struct (no per-kind accessors).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Telemetry {
@@ -217,6 +304,8 @@ pub struct Telemetry {
     pub observer_error: [f64; 2],
     /// Observer estimate `p̂_xy` (Leite only).
     pub p_hat_xy: Option<[f64; 2]>,
+    /// What the law handled without stopping (cumulative; see [`Events`]).
+    pub events: Events,
 }
 
 impl Default for Telemetry {
@@ -232,6 +321,7 @@ impl Default for Telemetry {
             lyapunov: 0.0,
             observer_error: [0.0; 2],
             p_hat_xy: None,
+            events: Events::default(),
         }
     }
 }

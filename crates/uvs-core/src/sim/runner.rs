@@ -8,7 +8,7 @@ use super::plant::Plant;
 use super::scenario::{Scenario, TrajectoryConfig};
 use super::trajectory::{Circle, Translation};
 use crate::control::registry::{BuildContext, Registry};
-use crate::control::servo::{Desired, Features, Frame, Servo, Telemetry, Trajectory};
+use crate::control::servo::{Desired, Events, Features, Frame, Servo, Telemetry, Trajectory};
 use crate::dynamics::Model;
 use crate::error::{Result, UvsError};
 use crate::wang_liu::N_MAX;
@@ -98,6 +98,8 @@ pub struct ScenarioController {
     tau_limit: Vec<f64>,
     tau: [f64; N_MAX],
     n: usize,
+    /// Law-independent events (frame timing, joint samples, joint-limit shield).
+    events: Events,
 }
 
 impl ScenarioController {
@@ -203,6 +205,7 @@ impl ScenarioController {
             tau_limit,
             tau: [0.0; N_MAX],
             n,
+            events: Events::default(),
         })
     }
 
@@ -277,6 +280,12 @@ impl ScenarioController {
     /// refresh), without evaluating anything.
     pub fn last_telemetry(&self) -> &Telemetry {
         self.servo.last_telemetry()
+    }
+
+    /// Everything handled without stopping so far: the law's own events plus the wrapper's
+    /// (frame timing, joint samples, joint-limit shield).
+    pub fn events(&self) -> Events {
+        self.events.merge(&self.servo.last_telemetry().events)
     }
 
     /// The last torques.
