@@ -29,6 +29,40 @@ fn run_named(name: &str) -> RunOutput {
     out
 }
 
+/// `leite-translation` with the printed Table 1 law and the gains it had before the robust law
+/// became the default (absolute gains tuned to this camera, pitch held at 0).
+fn printed_leite() -> (Scenario, String) {
+    let (mut s, urdf) = load("leite-translation");
+    let c = &mut s.controller;
+    let printed = toml::toml! {
+        law = "printed"
+        k_xy = 3.0
+        k_a = 3.0
+        k_o = 10.0
+        gamma_perp = 0.1
+        gamma_z = 2e-9
+        gamma_d = 0.01
+        k_d = [20.0, 20.0, 10.0, 2.0]
+        ref_filter_tau = 0.01
+        pinv_eps = 1.0
+        pinv_lambda_max = 0.5
+        pitch_gain = 2.0
+        pitch_d = 0.0
+        sample_timeout = 0.1
+    };
+    for (k, v) in printed {
+        c.insert(k, v);
+    }
+    (s, urdf)
+}
+
+fn run_printed_leite() -> RunOutput {
+    let (s, urdf) = printed_leite();
+    let out = run(&s, &urdf, None).unwrap();
+    eprintln!("leite-translation (printed): {:?}", out.metrics);
+    out
+}
+
 #[test]
 fn leite_translation_tracks_with_unknown_camera_and_dynamics() {
     let (s, _) = load("leite-translation");
@@ -92,11 +126,15 @@ fn scenario_files_round_trip() {
 #[test]
 fn builtin_metrics_match_the_pre_refactor_values() {
     for (name, rms, max_tau) in [
-        ("leite-translation", 0.26737021979547637, 17.069100697051482),
+        ("leite-translation/printed", 0.26737021979547637, 17.069100697051482),
         ("wang-liu-circle", 0.4094885578169324, 12.816800006549002),
         ("ibvs-baseline", 0.9592766823415316, 14.268574543865833),
     ] {
-        let m = run_named(name).metrics;
+        let m = if name == "leite-translation/printed" {
+            run_printed_leite().metrics
+        } else {
+            run_named(name).metrics
+        };
         assert!(
             (m.rms_px_last - rms).abs() < 1e-6,
             "{name}: rms {} vs {rms}",

@@ -6,7 +6,9 @@
 //! the seed's angles with [`crate::gen3::urdf_to_seed`] on the way in and the torques back on
 //! the way out — the one place the sign map is applied.
 
-use super::{kinematic_lyapunov, FeatureReference, LeiteController, LeiteGains};
+use super::{
+    kinematic_lyapunov, FeatureReference, LeiteController, LeiteGains, LeiteLaw, RobustGains,
+};
 use crate::camera::OpticalAxis;
 use crate::control::registry::{normalize_as, parse_config, BuildContext, LawEntry};
 use crate::control::servo::{
@@ -31,32 +33,179 @@ pub const LAW: LawEntry = LawEntry {
 fn default_timeout() -> f64 {
     0.1
 }
+fn default_law() -> String {
+    "robust".into()
+}
+fn d_k3() -> f64 {
+    3.0
+}
+fn d_k_o() -> f64 {
+    10.0
+}
+fn d_gamma_perp() -> f64 {
+    0.1
+}
+fn d_gamma_z() -> f64 {
+    2e-9
+}
+fn d_gamma_d() -> f64 {
+    0.01
+}
+fn d_k_d() -> [f64; 4] {
+    [20.0, 20.0, 10.0, 2.0]
+}
+fn d_ref_filter_tau() -> f64 {
+    0.01
+}
+fn d_pinv_eps() -> f64 {
+    1.0
+}
+fn d_pinv_lambda_max() -> f64 {
+    0.5
+}
+fn d_pitch_gain() -> f64 {
+    2.0
+}
+fn d_gamma_perp_rel() -> f64 {
+    RobustGains::default().gamma_perp_rel
+}
+fn d_gamma_z_rel() -> f64 {
+    RobustGains::default().gamma_z_rel
+}
+fn d_pinv_eps_rel() -> f64 {
+    RobustGains::default().pinv_eps_rel
+}
+fn d_pinv_lambda_rel() -> f64 {
+    RobustGains::default().pinv_lambda_rel
+}
+fn d_dead_zone_px() -> f64 {
+    RobustGains::default().dead_zone_px
+}
+fn d_sigma_mod() -> f64 {
+    RobustGains::default().sigma_mod
+}
+fn d_param_ratio() -> f64 {
+    RobustGains::default().param_ratio
+}
+fn d_gate_rel() -> f64 {
+    RobustGains::default().gate_rel
+}
+fn d_gate_min_px() -> f64 {
+    RobustGains::default().gate_min_px
+}
+fn d_gate_area_rel() -> f64 {
+    RobustGains::default().gate_area_rel
+}
+fn d_gate_reset_s() -> f64 {
+    RobustGains::default().gate_reset_s
+}
+fn d_ref_blend_s() -> f64 {
+    RobustGains::default().ref_blend_s
+}
+fn d_true() -> bool {
+    true
+}
+fn d_limit_gain() -> f64 {
+    RobustGains::default().limit_gain
+}
+fn d_limit_margin() -> f64 {
+    RobustGains::default().limit_margin
+}
 
-/// `[controller]` of `kind = "leite"`: the gains of Table 1.
+/// `[controller]` of `kind = "leite"`: the gains of Table 1 and of its robust form.
+///
+/// `law = "printed"` runs Table 1 as printed with the absolute gains `gamma_perp`, `gamma_z`,
+/// `pinv_eps`, `pinv_lambda_max`; `law = "robust"` (the default) runs the robust form of
+/// `control::leite::robust` with the relative gains `*_rel` and the keys after them
+/// (docs/theory.md § Robust Leite–Lizarralde). `k_xy`, `k_a`, `k_o` (1/s), `gamma_d`, `k_d`,
+/// `ref_filter_tau`, the pitch task and `sample_timeout` are shared.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct LeiteConfig {
+    /// `"printed"` or `"robust"`.
+    #[serde(default = "default_law")]
+    pub law: String,
     /// `"+z"` or `"-z"`: the camera convention the controller assumes.
     pub optical_axis: String,
+    #[serde(default = "d_k3")]
     pub k_xy: f64,
+    #[serde(default = "d_k3")]
     pub k_a: f64,
+    #[serde(default = "d_k_o")]
     pub k_o: f64,
+    /// Printed law: absolute `Γ⊥`, `Γ_z`.
+    #[serde(default = "d_gamma_perp")]
     pub gamma_perp: f64,
+    #[serde(default = "d_gamma_z")]
     pub gamma_z: f64,
+    #[serde(default = "d_gamma_d")]
     pub gamma_d: f64,
+    #[serde(default = "d_k_d")]
     pub k_d: [f64; 4],
+    #[serde(default = "d_ref_filter_tau")]
     pub ref_filter_tau: f64,
+    /// Printed law: absolute singular-value threshold and damping of the pseudo-inverse.
+    #[serde(default = "d_pinv_eps")]
     pub pinv_eps: f64,
+    #[serde(default = "d_pinv_lambda_max")]
     pub pinv_lambda_max: f64,
-    /// Null-space pitch task gain (0 disables it) and the held pitch (rad).
+    /// Null-space pitch task gain (0 disables it) and the held pitch (rad; default: the initial
+    /// pitch `θ2 − θ4 − θ6`).
+    #[serde(default = "d_pitch_gain")]
     pub pitch_gain: f64,
-    #[serde(default)]
-    pub pitch_d: f64,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pitch_d: Option<f64>,
     #[serde(default = "default_timeout")]
     pub sample_timeout: f64,
+    /// Robust law: dimensionless adaptation gains (`Γ = γ |â(0)|²/a_ref`).
+    #[serde(default = "d_gamma_perp_rel")]
+    pub gamma_perp_rel: f64,
+    #[serde(default = "d_gamma_z_rel")]
+    pub gamma_z_rel: f64,
+    /// Robust law: pseudo-inverse threshold and damping relative to `σ_max` of the scaled Ĵ_v.
+    #[serde(default = "d_pinv_eps_rel")]
+    pub pinv_eps_rel: f64,
+    #[serde(default = "d_pinv_lambda_rel")]
+    pub pinv_lambda_rel: f64,
+    /// Robust law: dead-zone radius (px) of the adaptation, ≳ the centroid noise.
+    #[serde(default = "d_dead_zone_px")]
+    pub dead_zone_px: f64,
+    /// Robust law: σ-modification leakage (1/s, 0 = off).
+    #[serde(default = "d_sigma_mod")]
+    pub sigma_mod: f64,
+    /// Robust law: the projection set allows magnitudes in `[|â(0)|/ρ, ρ|â(0)|]`.
+    #[serde(default = "d_param_ratio")]
+    pub param_ratio: f64,
+    /// Robust law: innovation gate `max(gate_min_px, gate_rel·√a_v)` px, area change
+    /// `gate_area_rel`, re-acquisition after `gate_reset_s` s of rejections.
+    #[serde(default = "d_gate_rel")]
+    pub gate_rel: f64,
+    #[serde(default = "d_gate_min_px")]
+    pub gate_min_px: f64,
+    #[serde(default = "d_gate_area_rel")]
+    pub gate_area_rel: f64,
+    #[serde(default = "d_gate_reset_s")]
+    pub gate_reset_s: f64,
+    /// Robust law: time constant (s) of the transition from the measured features to the
+    /// trajectory (start off the trajectory, resume after a loss).
+    #[serde(default = "d_ref_blend_s")]
+    pub ref_blend_s: f64,
+    /// Robust law: compensate the camera latency with the joint motion since capture.
+    #[serde(default = "d_true")]
+    pub latency_comp: bool,
+    /// Robust law: joint-limit task in the spare DoF — gain (rad/s at the limit), margin (rad).
+    #[serde(default = "d_limit_gain")]
+    pub limit_gain: f64,
+    #[serde(default = "d_limit_margin")]
+    pub limit_margin: f64,
 }
 
 fn validate(c: &LeiteConfig) -> Result<()> {
+    if !matches!(c.law.as_str(), "printed" | "robust") {
+        return Err(UvsError::Model(
+            "scenario: controller.law must be \"printed\" or \"robust\"".into(),
+        ));
+    }
     if !matches!(c.optical_axis.as_str(), "+z" | "-z") {
         return Err(UvsError::Model(
             "scenario: controller.optical_axis must be \"+z\" or \"-z\"".into(),
@@ -83,6 +232,7 @@ fn axis_angle(r_cw: &nalgebra::Matrix3<f64>) -> f64 {
 
 fn build(ctx: &BuildContext<'_>, table: &toml::Table) -> Result<Box<dyn Servo>> {
     let g: LeiteConfig = parse_config(table)?;
+    validate(&g)?;
     let s = ctx.scenario;
     let model = ctx.model;
     let names: Vec<&str> = model.joint_names().iter().map(String::as_str).collect();
@@ -126,6 +276,21 @@ fn build(ctx: &BuildContext<'_>, table: &toml::Table) -> Result<Box<dyn Servo>> 
         None => a_z(&(l * (1.0 + e)), beta * (1.0 + e))?,
     };
     let tau_limit = Vector4::from_column_slice(ctx.tau_limit);
+    // The held pitch defaults to the initial pitch φ = θ2 − θ4 − θ6 (θ = URDF_SIGN ∘ q).
+    let theta0: [f64; 4] = core::array::from_fn(|i| URDF_SIGN[i] * ctx.q0[i]);
+    let pitch_d = g
+        .pitch_d
+        .unwrap_or(theta0[1] - theta0[2] - theta0[3]);
+    // URDF limits in the seed's convention: θ = s q maps [lo, hi] to [−hi, −lo] for s = −1.
+    let mut joint_limits = [[f64::NEG_INFINITY, f64::INFINITY]; 4];
+    for (i, l) in model.joint_limits().iter().enumerate().take(4) {
+        let (lo, hi) = if l.lower < l.upper {
+            (l.lower, l.upper)
+        } else {
+            (f64::NEG_INFINITY, f64::INFINITY)
+        };
+        joint_limits[i] = if URDF_SIGN[i] > 0.0 { [lo, hi] } else { [-hi, -lo] };
+    }
     let gains = LeiteGains {
         k_xy: Vector2::repeat(g.k_xy),
         k_a: g.k_a,
@@ -137,9 +302,32 @@ fn build(ctx: &BuildContext<'_>, table: &toml::Table) -> Result<Box<dyn Servo>> 
         ref_filter_tau: g.ref_filter_tau,
         pinv_eps: g.pinv_eps,
         pinv_lambda_max: g.pinv_lambda_max,
-        pitch_task: (g.pitch_gain > 0.0).then_some((g.pitch_gain, g.pitch_d)),
+        pitch_task: (g.pitch_gain > 0.0).then_some((g.pitch_gain, pitch_d)),
         tau_limit,
         sample_timeout: g.sample_timeout,
+        law: if g.law == "printed" {
+            LeiteLaw::Printed
+        } else {
+            LeiteLaw::Robust
+        },
+        robust: RobustGains {
+            gamma_perp_rel: g.gamma_perp_rel,
+            gamma_z_rel: g.gamma_z_rel,
+            pinv_eps_rel: g.pinv_eps_rel,
+            pinv_lambda_rel: g.pinv_lambda_rel,
+            dead_zone_px: g.dead_zone_px,
+            sigma_mod: g.sigma_mod,
+            param_ratio: g.param_ratio,
+            gate_rel: g.gate_rel,
+            gate_min_px: g.gate_min_px,
+            gate_area_rel: g.gate_area_rel,
+            gate_reset_s: g.gate_reset_s,
+            ref_blend_s: g.ref_blend_s,
+            latency_comp: g.latency_comp,
+            limit_gain: g.limit_gain,
+            limit_margin: g.limit_margin,
+            joint_limits,
+        },
     };
     let reg = ModelRegressor::new(model.clone(), SVector::from(URDF_SIGN))?;
     let o_c = Vector2::new(cam.cx, cam.cy);
@@ -150,6 +338,8 @@ fn build(ctx: &BuildContext<'_>, table: &toml::Table) -> Result<Box<dyn Servo>> 
         az_true,
         desired: ctx.desired,
         tel: Telemetry::default(),
+        robust: g.law != "printed",
+        frames_invalid: 0,
     }))
 }
 
@@ -160,6 +350,8 @@ pub struct LeiteServo {
     az_true: Vector3<f64>,
     desired: crate::control::servo::Desired,
     tel: Telemetry,
+    robust: bool,
+    frames_invalid: u64,
 }
 
 impl LeiteServo {
@@ -202,7 +394,15 @@ impl Servo for LeiteServo {
             .centroid_area(t)
             .unwrap_or((Vector3::zeros(), Vector3::zeros()));
         let sample = match frame {
-            Some(f) => Some((f.t_capture, centroid_and_area(f.corners)?)),
+            Some(f) => match centroid_and_area(f.corners) {
+                Ok(p) => Some((f.t_capture, p)),
+                // The robust law drops an unusable detection (counted); the printed one stops.
+                Err(_) if self.robust => {
+                    self.frames_invalid += 1;
+                    None
+                }
+                Err(e) => return Err(e),
+            },
             None => None,
         };
         let theta = Vector4::from_column_slice(q).component_mul(&sign);
@@ -217,6 +417,9 @@ impl Servo for LeiteServo {
         )?;
         tau.copy_from_slice(out.component_mul(&sign).as_slice());
         self.tel.set_desired(p_vd.as_slice());
+        let mut ev = *self.ctl.events();
+        ev.frames_invalid += self.frames_invalid;
+        self.tel.events = ev;
         Ok(())
     }
 

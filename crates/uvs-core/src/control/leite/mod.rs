@@ -17,6 +17,9 @@
 //! `+K_xy e_xy` cancels `−e_xyᵀK_xy e_o`); see `docs/theory.md`. [`kinematic_lyapunov`] evaluates it.
 
 pub mod config;
+pub mod robust;
+
+pub use robust::{LeiteLaw, RobustGains};
 
 use super::{damped_right_pinv_3x4, saturate, SlotineLiRegressor};
 use crate::camera::OpticalAxis;
@@ -57,6 +60,10 @@ pub struct LeiteGains {
     pub tau_limit: Vector4<f64>,
     /// A camera sample older than this (s) counts as "target not seen".
     pub sample_timeout: f64,
+    /// The printed law or its robust form ([`robust`]).
+    pub law: LeiteLaw,
+    /// Gains of the robust form (unused by the printed law).
+    pub robust: RobustGains,
 }
 
 impl LeiteGains {
@@ -102,6 +109,35 @@ impl LeiteGains {
         }
         if let Some((k, phi)) = self.pitch_task {
             check_finite("gains.pitch_task", &[k, phi])?;
+        }
+        let r = &self.robust;
+        let vals = [
+            r.gamma_perp_rel,
+            r.gamma_z_rel,
+            r.pinv_eps_rel,
+            r.pinv_lambda_rel,
+            r.dead_zone_px,
+            r.sigma_mod,
+            r.param_ratio,
+            r.gate_rel,
+            r.gate_min_px,
+            r.gate_area_rel,
+            r.gate_reset_s,
+            r.ref_blend_s,
+            r.limit_gain,
+            r.limit_margin,
+        ];
+        check_finite("gains.robust", &vals)?;
+        if vals.iter().any(|v| *v < 0.0)
+            || r.param_ratio <= 1.0
+            || r.pinv_eps_rel <= 0.0
+            || r.joint_limits.iter().any(|[lo, hi]| lo.is_nan() || hi.is_nan() || lo > hi)
+        {
+            return Err(UvsError::Domain {
+                arg: "gains.robust",
+                reason: "robust gains must be non-negative, param_ratio > 1, pinv_eps_rel > 0, \
+                         joint limits lo <= hi",
+            });
         }
         Ok(())
     }
@@ -311,6 +347,7 @@ pub struct LeiteController<R: SlotineLiRegressor<4>> {
     regressor: R,
     state: LeiteState,
     grad: Vec<f64>,
+    robust: robust::RobustState,
 }
 
 impl<R: SlotineLiRegressor<4>> LeiteController<R> {
@@ -351,6 +388,7 @@ impl<R: SlotineLiRegressor<4>> LeiteController<R> {
             lambda2: 0.0,
             initialized: false,
         };
+        let robust = robust::RobustState::new(&a_perp0, &a_z0, gains.robust.param_ratio);
         Ok(LeiteController {
             gains,
             axis,
@@ -358,6 +396,7 @@ impl<R: SlotineLiRegressor<4>> LeiteController<R> {
             regressor,
             state,
             grad: vec![0.0; n],
+            robust,
         })
     }
 
@@ -369,6 +408,11 @@ impl<R: SlotineLiRegressor<4>> LeiteController<R> {
     /// The gains.
     pub fn gains(&self) -> &LeiteGains {
         &self.gains
+    }
+
+    /// What the robust law handled without stopping (all zero for the printed law).
+    pub fn events(&self) -> &crate::control::servo::Events {
+        &self.robust.events
     }
 
     /// The camera convention the controller assumes.
@@ -410,6 +454,9 @@ impl<R: SlotineLiRegressor<4>> LeiteController<R> {
         check_finite("dtheta", dtheta.as_slice())?;
         check_finite("reference", reference.p_vd.as_slice())?;
         check_finite("reference", reference.dp_vd.as_slice())?;
+        if self.gains.law == LeiteLaw::Robust {
+            return Ok(self.step_robust(t, dt, theta, dtheta, sample, reference));
+        }
         if let Some((ts, p_v)) = sample {
             check_finite("sample", &[ts])?;
             check_features("sample", &p_v)?;
@@ -571,6 +618,8 @@ mod tests {
             pitch_task: Some((2.0, 0.0)),
             tau_limit: Vector4::from_element(1e3),
             sample_timeout: 0.1,
+            law: LeiteLaw::Printed,
+            robust: RobustGains::default(),
         }
     }
 

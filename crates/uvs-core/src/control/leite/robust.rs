@@ -1,0 +1,904 @@
+//! The robust form of Leite–Lizarralde Table 1 (`controller.law = "robust"`, the default).
+//!
+//! The printed law ([`super::LeiteController::step`] with [`LeiteLaw::Printed`]) is kept as it
+//! is; this module adds, each in one named function whose doc comment cites `docs/theory.md`
+//! § "Robust Leite–Lizarralde":
+//!
+//! * R1 [`area_weight`] — the area error weighted by `w_a = 1/(4 a_ref)` in `V` (all errors in px),
+//!   which makes the law invariant under image scaling together with
+//! * R2 [`relative_adaptation_gains`] — `Γ⊥ = γ⊥ |â⊥(0)|²/a_ref`, `Γ_z = γ_z |â_z(0)|²/a_ref`;
+//! * R3 [`scaled_damped_pinv`] — the pseudo-inverse of the row-scaled Jacobian with damping
+//!   relative to its largest singular value (counted in `regularised_steps`);
+//! * R4 [`ParamSet`] / [`project_pair`] — projection of `â⊥` and `â_z` onto a convex set derived
+//!   from the parameterisation (counted in `projection_steps`);
+//! * R5 [`in_dead_zone`] — adaptation frozen while the errors are inside a noise-sized ball;
+//! * R6 [`sigma_modification`] — optional leakage towards the initial estimate;
+//! * R7 [`innovation_gate`] — outlier rejection of detections by the observer innovation;
+//! * R8 [`blended_reference`] — a smooth, exponentially vanishing transition from the measured
+//!   features to the desired trajectory (start off the trajectory, resume after a loss);
+//! * R9 [`predict_features`] — latency compensation of the held measurement by the joint motion
+//!   since its capture time;
+//! * R10 [`joint_limit_velocity`] — the spare DoF keeps the joints inside their limits.
+
+use super::{
+    output_errors, pitch_task, torque_law, FeatureReference, LeiteController, ReferenceFilter,
+};
+use crate::control::servo::Events;
+use crate::control::{saturate, SlotineLiRegressor};
+use crate::gen3::Trig;
+use crate::leite::{
+    feature_jacobian, j_perp_trig, j_z_trig, y_bar_perp_from, y_bar_z_from, y_perp_trig, y_z_trig,
+};
+use nalgebra::{Matrix3, Matrix3x4, Matrix4, Matrix4x3, Vector2, Vector3, Vector4, Vector6};
+
+/// Which form of Table 1 the controller runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LeiteLaw {
+    /// Table 1 as printed (absolute gains, plain damped inverse, no projection, no gate).
+    Printed,
+    /// Table 1 with the modifications R1–R10 of this module.
+    Robust,
+}
+
+/// Gains of the robust modifications (all relative to the image and the scene).
+#[derive(Debug, Clone, PartialEq)]
+pub struct RobustGains {
+    /// Dimensionless adaptation gains `γ⊥`, `γ_z` of [`relative_adaptation_gains`].
+    pub gamma_perp_rel: f64,
+    pub gamma_z_rel: f64,
+    /// Relative singular-value threshold `ε` and maximum relative damping `λ` of
+    /// [`scaled_damped_pinv`].
+    pub pinv_eps_rel: f64,
+    pub pinv_lambda_rel: f64,
+    /// Radius (px) of the dead zone of [`in_dead_zone`].
+    pub dead_zone_px: f64,
+    /// Leakage rate σ (1/s) of [`sigma_modification`] (0: off).
+    pub sigma_mod: f64,
+    /// Ratio `ρ > 1` of [`ParamSet`]: the magnitudes may range over `[|â(0)|/ρ, ρ|â(0)|]`.
+    pub param_ratio: f64,
+    /// Innovation gate of [`innovation_gate`]: `max(gate_min_px, gate_rel √a_v)` px on the
+    /// centroid, `gate_area_rel` on the relative area change; a gate closed for longer than
+    /// `gate_reset_s` re-acquires the target.
+    pub gate_rel: f64,
+    pub gate_min_px: f64,
+    pub gate_area_rel: f64,
+    pub gate_reset_s: f64,
+    /// Time constant (s) of [`blended_reference`].
+    pub ref_blend_s: f64,
+    /// Whether [`predict_features`] compensates the camera latency.
+    pub latency_comp: bool,
+    /// Joint-limit task of [`joint_limit_velocity`]: gain (rad/s at the limit) and margin (rad).
+    pub limit_gain: f64,
+    pub limit_margin: f64,
+    /// Joint limits `[lo, hi]` in the seed's convention (θ1, θ2, θ4, θ6); infinite: none.
+    pub joint_limits: [[f64; 2]; 4],
+}
+
+impl Default for RobustGains {
+    fn default() -> Self {
+        RobustGains {
+            gamma_perp_rel: 2.0,
+            gamma_z_rel: 20.0,
+            pinv_eps_rel: 0.05,
+            pinv_lambda_rel: 0.05,
+            dead_zone_px: 0.3,
+            sigma_mod: 0.0,
+            param_ratio: 20.0,
+            gate_rel: 1.0,
+            gate_min_px: 15.0,
+            gate_area_rel: 0.5,
+            gate_reset_s: 0.5,
+            ref_blend_s: 1.0,
+            latency_comp: true,
+            limit_gain: 2.0,
+            limit_margin: 0.35,
+            joint_limits: [[f64::NEG_INFINITY, f64::INFINITY]; 4],
+        }
+    }
+}
+
+/// R1 (theory.md § Robust, "R1 area weight"): the weight `w_a = 1/(4 a_ref)` of the area error in
+/// `V = ½(|e_xy|² + |e_o|² + w_a e_a²) + …`; the adaptation laws of Table 1 keep their form with
+/// `e_a` replaced by `w_a e_a`, and every term of `V` is then in px² (`w_a e_a² ≈ e_{√a}²`).
+pub fn area_weight(a_ref: f64) -> f64 {
+    if a_ref.is_finite() && a_ref > 0.0 {
+        0.25 / a_ref
+    } else {
+        1.0
+    }
+}
+
+/// R2 (theory.md § Robust, "R2 relative gains"): `Γ⊥ = γ⊥ |â⊥(0)|²/a_ref`,
+/// `Γ_z = γ_z |â_z(0)|²/a_ref`. With R1, an image scaling by `s` (focal length, camera distance:
+/// `p − o_c → s(p − o_c)`, `a_v → s² a_v`, `a⊥ → a⊥`, `a_z → a_z/s`) maps the relative rates
+/// `â̇⊥/|â⊥|`, `â̇_z/|â_z|` to themselves.
+pub fn relative_adaptation_gains(
+    gamma_perp_rel: f64,
+    gamma_z_rel: f64,
+    a_perp0: &Vector6<f64>,
+    a_z0: &Vector3<f64>,
+    a_ref: f64,
+) -> (f64, f64) {
+    (
+        gamma_perp_rel * a_perp0.norm_squared() / a_ref,
+        gamma_z_rel * a_z0.norm_squared() / a_ref,
+    )
+}
+
+/// R3 (theory.md § Robust, "R3 scaled pseudo-inverse"): with `D = diag(1, 1, 1/(2√a_v))` (the
+/// area row in px of `√a_v`), the damped right inverse of `J_s = D Ĵ_v`,
+/// `J_sᵀ(J_s J_sᵀ + λ²I)⁻¹`, `λ² = (λ_rel σ_max)²(1 − (σ_min/(ε_rel σ_max))²)` below the relative
+/// threshold and 0 above. Undamped, `J_s^† D = Ĵ_v^†` (row scaling does not change the right
+/// inverse of a full-rank matrix). Returns `(J_s^† D, J_s^† J_s, λ²)`, or `None` when the
+/// Jacobian is not finite or zero.
+pub fn scaled_damped_pinv(
+    j_v: &Matrix3x4<f64>,
+    a_v: f64,
+    eps_rel: f64,
+    lambda_rel: f64,
+) -> Option<(Matrix4x3<f64>, Matrix4<f64>, f64)> {
+    if !(a_v.is_finite() && a_v > 0.0) || j_v.iter().any(|v| !v.is_finite()) {
+        return None;
+    }
+    let d = Vector3::new(1.0, 1.0, 0.5 / a_v.sqrt());
+    let mut js = *j_v;
+    for c in 0..4 {
+        js[(2, c)] *= d[2];
+    }
+    let jjt: Matrix3<f64> = js * js.transpose();
+    let eig = jjt.symmetric_eigenvalues();
+    let smax2 = eig.max();
+    if !(smax2.is_finite() && smax2 > 0.0) {
+        return None;
+    }
+    let smin2 = eig.min().max(0.0);
+    let ratio = (smin2 / smax2).sqrt();
+    let lambda2 = if ratio >= eps_rel {
+        0.0
+    } else {
+        lambda_rel * lambda_rel * smax2 * (1.0 - (ratio / eps_rel).powi(2))
+    };
+    // A floor relative to σ_max keeps the inverse defined at an exact singularity.
+    let reg = jjt + Matrix3::identity() * (lambda2 + 1e-12 * smax2);
+    let inv = reg.try_inverse()?;
+    let pinv_s = js.transpose() * inv;
+    let proj = pinv_s * js;
+    let mut out = pinv_s;
+    for r in 0..4 {
+        out[(r, 2)] *= d[2];
+    }
+    if out.iter().chain(proj.iter()).any(|v| !v.is_finite()) {
+        return None;
+    }
+    Some((out, proj, lambda2))
+}
+
+/// R4 (theory.md § Robust, "R4 projection"): the closed convex set
+/// `C = {x ∈ ℝ²: x·n ≥ r_lo, |x| ≤ r_hi}` (`|n| = 1`, `0 < r_lo < r_hi`): a disk cut by a
+/// half-plane that keeps `x` away from 0 and its direction within `acos(r_lo/r_hi)` of `n`.
+/// Returns the Euclidean projection of `x` onto `C` (the feasible point nearest to `x` among `x`,
+/// its projections onto the line and the circle and their two intersections — the projection of a
+/// point onto a convex set lies on one face or at a vertex).
+pub fn project_pair(x: &Vector2<f64>, n: &Vector2<f64>, r_lo: f64, r_hi: f64) -> Vector2<f64> {
+    let feasible = |p: &Vector2<f64>| p.dot(n) >= r_lo - 1e-12 * r_hi && p.norm() <= r_hi * (1.0 + 1e-12);
+    if feasible(x) {
+        return *x;
+    }
+    let mut best = n * (0.5 * (r_lo + r_hi));
+    let mut best_d = f64::INFINITY;
+    let mut consider = |p: Vector2<f64>| {
+        if p.iter().all(|v| v.is_finite()) && feasible(&p) {
+            let d = (p - x).norm_squared();
+            if d < best_d {
+                best_d = d;
+                best = p;
+            }
+        }
+    };
+    // Onto the line x·n = r_lo.
+    consider(x + n * (r_lo - x.dot(n)));
+    // Onto the circle |x| = r_hi.
+    let nx = x.norm();
+    if nx > 0.0 {
+        consider(x * (r_hi / nx));
+    }
+    // The two vertices.
+    let t = Vector2::new(-n.y, n.x);
+    let h = (r_hi * r_hi - r_lo * r_lo).max(0.0).sqrt();
+    consider(n * r_lo + t * h);
+    consider(n * r_lo - t * h);
+    best
+}
+
+/// R4: the parameter set of `â⊥` and `â_z` derived from the parameterisation (§1.3–1.4):
+/// `a⊥ = βfα [l cφ; l sφ]` pairs `(a⊥_i, a⊥_{i+3}) = βfα l_i (cφ, sφ)` — a positive magnitude
+/// `βfα l_i` (focal length, depth constant and links positive) and one camera angle `φ` — each
+/// pair in the [`project_pair`] set around the initial estimate's direction with magnitudes in
+/// `[|pair(0)|/ρ, ρ|pair(0)|]`; `a_z = β l` in the box `[a_z(0)/ρ, ρ a_z(0)]` (positive).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ParamSet {
+    pub dir: [Vector2<f64>; 3],
+    pub r_lo: [f64; 3],
+    pub r_hi: [f64; 3],
+    pub z_lo: Vector3<f64>,
+    pub z_hi: Vector3<f64>,
+}
+
+impl ParamSet {
+    /// The set around the initial estimates with ratio `rho > 1`.
+    pub fn around(a_perp0: &Vector6<f64>, a_z0: &Vector3<f64>, rho: f64) -> ParamSet {
+        let mut dir = [Vector2::new(1.0, 0.0); 3];
+        let mut r_lo = [0.0; 3];
+        let mut r_hi = [f64::INFINITY; 3];
+        for i in 0..3 {
+            let p = Vector2::new(a_perp0[i], a_perp0[i + 3]);
+            let m = p.norm();
+            if m > 0.0 && m.is_finite() {
+                dir[i] = p / m;
+                r_lo[i] = m / rho;
+                r_hi[i] = m * rho;
+            }
+        }
+        let (mut z_lo, mut z_hi) = (Vector3::zeros(), Vector3::zeros());
+        for i in 0..3 {
+            let (a, b) = (a_z0[i] / rho, a_z0[i] * rho);
+            z_lo[i] = a.min(b);
+            z_hi[i] = a.max(b);
+        }
+        ParamSet {
+            dir,
+            r_lo,
+            r_hi,
+            z_lo,
+            z_hi,
+        }
+    }
+
+    /// Whether `(a⊥, a_z)` is in the set.
+    pub fn contains(&self, a_perp: &Vector6<f64>, a_z: &Vector3<f64>) -> bool {
+        let (p, z) = self.project(a_perp, a_z);
+        (p - a_perp).norm() <= 1e-12 * (1.0 + a_perp.norm()) && (z - a_z).norm() == 0.0
+    }
+
+    /// The Euclidean projection of `(a⊥, a_z)` onto the set (block by block: the set is a
+    /// product of convex sets).
+    pub fn project(&self, a_perp: &Vector6<f64>, a_z: &Vector3<f64>) -> (Vector6<f64>, Vector3<f64>) {
+        let mut p = *a_perp;
+        for i in 0..3 {
+            if self.r_hi[i].is_finite() {
+                let q = project_pair(
+                    &Vector2::new(a_perp[i], a_perp[i + 3]),
+                    &self.dir[i],
+                    self.r_lo[i],
+                    self.r_hi[i],
+                );
+                p[i] = q.x;
+                p[i + 3] = q.y;
+            }
+        }
+        let mut z = *a_z;
+        for i in 0..3 {
+            if self.z_hi[i] > self.z_lo[i] {
+                z[i] = a_z[i].clamp(self.z_lo[i], self.z_hi[i]);
+            }
+        }
+        (p, z)
+    }
+}
+
+/// R5 (theory.md § Robust, "R5 dead zone"): the adaptation is frozen while
+/// `|(e_xy, e_o, √w_a e_a)| ≤ d₀` (the error part of `V` is at most `½d₀²`).
+pub fn in_dead_zone(e_xy: &Vector2<f64>, e_o: &Vector2<f64>, e_a: f64, w_a: f64, d0: f64) -> bool {
+    (e_xy.norm_squared() + e_o.norm_squared() + w_a * e_a * e_a).sqrt() <= d0
+}
+
+/// R6 (theory.md § Robust, "R6 σ-modification"): the leakage `−σ(â − â(0))` added to an
+/// adaptation rate.
+pub fn sigma_modification<const N: usize>(
+    sigma: f64,
+    a: &nalgebra::SVector<f64, N>,
+    a0: &nalgebra::SVector<f64, N>,
+) -> nalgebra::SVector<f64, N> {
+    (a - a0) * (-sigma)
+}
+
+/// R7 (theory.md § Robust, "R7 innovation gate"): whether a detection `p_meas` (latency-
+/// compensated) is consistent with the observer: `|p_meas,xy − p̂_xy| ≤ max(g_min, g_rel √a)`
+/// and `|a_meas/a − 1| ≤ g_area` (`a` the last accepted area). A jump of hundreds of px fails;
+/// a genuine offset from the trajectory does not enter the innovation at all.
+pub fn innovation_gate(
+    p_meas: &Vector3<f64>,
+    p_hat_xy: &Vector2<f64>,
+    a_last: f64,
+    gate_rel: f64,
+    gate_min_px: f64,
+    gate_area_rel: f64,
+) -> bool {
+    let nu = Vector2::new(p_meas[0] - p_hat_xy[0], p_meas[1] - p_hat_xy[1]).norm();
+    let thr = gate_min_px.max(gate_rel * a_last.max(0.0).sqrt());
+    let area_ok = a_last > 0.0 && (p_meas[2] / a_last - 1.0).abs() <= gate_area_rel;
+    nu <= thr && area_ok
+}
+
+/// R8 (theory.md § Robust, "R8 reference transition"): the tracked reference
+/// `p_vd'(t) = p_vd(t) + δ e^{−(t−t₀)/T}`, `ṗ_vd' = ṗ_vd − (δ/T) e^{−(t−t₀)/T}`, with
+/// `δ = p_v(t₀) − p_vd(t₀)` the offset at (re)acquisition: it starts at the measured features and
+/// reaches the trajectory exponentially, with bounded rate `|δ|/T`.
+pub fn blended_reference(r: &FeatureReference, delta: &Vector3<f64>, elapsed: f64, t_blend: f64) -> FeatureReference {
+    if !(t_blend > 0.0) {
+        return *r;
+    }
+    let k = (-(elapsed.max(0.0)) / t_blend).exp();
+    FeatureReference {
+        p_vd: r.p_vd + delta * k,
+        dp_vd: r.dp_vd - delta * (k / t_blend),
+    }
+}
+
+/// R9 (theory.md § Robust, "R9 latency"): the features now from the measurement captured when the
+/// joints were at `θ_c`: `p_v ≈ p_v(t_c) + Ĵ_v (θ − θ_c)` (first order, with the current
+/// estimate); the area is kept positive.
+pub fn predict_features(p_meas: &Vector3<f64>, j_v: &Matrix3x4<f64>, dtheta: &Vector4<f64>) -> Vector3<f64> {
+    let p = p_meas + j_v * dtheta;
+    if p.iter().all(|v| v.is_finite()) && p[2] > 0.25 * p_meas[2] {
+        p
+    } else {
+        *p_meas
+    }
+}
+
+/// R10 (theory.md § Robust, "R10 joint limits"): `q̇₀ = −k_l ∇H`,
+/// `H = Σ ½ pen_i²/m` with `pen_i` the depth of `θ_i` inside the margin `m` of its limits; the
+/// command adds `(I − Ĵ_v^†Ĵ_v) q̇₀` (null space of the image task).
+pub fn joint_limit_velocity(theta: &Vector4<f64>, limits: &[[f64; 2]; 4], margin: f64, gain: f64) -> Vector4<f64> {
+    let mut v = Vector4::zeros();
+    if !(margin > 0.0) {
+        return v;
+    }
+    for i in 0..4 {
+        let [lo, hi] = limits[i];
+        if lo.is_finite() && theta[i] < lo + margin {
+            v[i] = gain * (lo + margin - theta[i]) / margin;
+        } else if hi.is_finite() && theta[i] > hi - margin {
+            v[i] = -gain * (theta[i] - (hi - margin)) / margin;
+        }
+    }
+    v
+}
+
+/// History of the joint angles for [`predict_features`] (fixed size, allocation-free).
+pub const THETA_HISTORY: usize = 256;
+
+/// The state of the robust modifications.
+#[derive(Debug, Clone)]
+pub struct RobustState {
+    pub events: Events,
+    pub a_ref: f64,
+    pub w_a: f64,
+    pub gamma_perp: f64,
+    pub gamma_z: f64,
+    pub a_perp0: Vector6<f64>,
+    pub a_z0: Vector3<f64>,
+    pub set: ParamSet,
+    pub delta: Vector3<f64>,
+    pub t_blend0: f64,
+    pub theta_c: Vector4<f64>,
+    pub gate_closed_since: Option<f64>,
+    pub was_ok: bool,
+    pub need_reacquire: bool,
+    hist_t: [f64; THETA_HISTORY],
+    hist_q: [Vector4<f64>; THETA_HISTORY],
+    hist_head: usize,
+    hist_len: usize,
+}
+
+impl RobustState {
+    pub fn new(a_perp0: &Vector6<f64>, a_z0: &Vector3<f64>, rho: f64) -> Self {
+        RobustState {
+            events: Events::default(),
+            a_ref: 0.0,
+            w_a: 1.0,
+            gamma_perp: 0.0,
+            gamma_z: 0.0,
+            a_perp0: *a_perp0,
+            a_z0: *a_z0,
+            set: ParamSet::around(a_perp0, a_z0, rho),
+            delta: Vector3::zeros(),
+            t_blend0: 0.0,
+            theta_c: Vector4::zeros(),
+            gate_closed_since: None,
+            was_ok: false,
+            need_reacquire: true,
+            hist_t: [f64::NEG_INFINITY; THETA_HISTORY],
+            hist_q: [Vector4::zeros(); THETA_HISTORY],
+            hist_head: 0,
+            hist_len: 0,
+        }
+    }
+
+    fn push(&mut self, t: f64, theta: &Vector4<f64>) {
+        self.hist_head = (self.hist_head + 1) % THETA_HISTORY;
+        self.hist_t[self.hist_head] = t;
+        self.hist_q[self.hist_head] = *theta;
+        self.hist_len = (self.hist_len + 1).min(THETA_HISTORY);
+    }
+
+    /// The joint angles at the latest recorded time not after `tc` (the oldest if none).
+    fn theta_at(&self, tc: f64, fallback: &Vector4<f64>) -> Vector4<f64> {
+        let mut out = *fallback;
+        for k in 0..self.hist_len {
+            let i = (self.hist_head + THETA_HISTORY - k) % THETA_HISTORY;
+            out = self.hist_q[i];
+            if self.hist_t[i] <= tc {
+                break;
+            }
+        }
+        out
+    }
+}
+
+impl<R: SlotineLiRegressor<4>> LeiteController<R> {
+    /// The robust step (see the module doc). Never fails: every non-finite intermediate falls
+    /// back to holding the arm (`u = 0`, adaptation frozen).
+    pub(super) fn step_robust(
+        &mut self,
+        t: f64,
+        dt: f64,
+        theta: &Vector4<f64>,
+        dtheta: &Vector4<f64>,
+        sample: Option<(f64, Vector3<f64>)>,
+        reference: &FeatureReference,
+    ) -> Vector4<f64> {
+        let g = &self.gains;
+        let rg = &g.robust;
+        let st = &mut self.state;
+        let rs = &mut self.robust;
+        rs.push(t, theta);
+        let trig = Trig::new(theta);
+
+        // --- The new detection: validity, gate, acceptance.
+        if let Some((ts, p_meas)) = sample {
+            let valid = ts.is_finite() && p_meas.iter().all(|v| v.is_finite()) && p_meas[2] > 0.0;
+            if !valid {
+                rs.events.frames_invalid += 1;
+            } else {
+                let theta_c = rs.theta_at(ts, theta);
+                let vision_ok_now = st.initialized && t - st.sample_time <= g.sample_timeout;
+                let mut accept = true;
+                if st.initialized && vision_ok_now && !rs.need_reacquire {
+                    let p_pred = if rg.latency_comp {
+                        let jp = j_perp_trig(&trig, &st.a_perp, self.axis);
+                        let jz = j_z_trig(&trig, &st.a_z, self.axis);
+                        let jv = feature_jacobian(&jp, &jz, &p_meas, &self.o_c);
+                        predict_features(&p_meas, &jv, &(theta - theta_c))
+                    } else {
+                        p_meas
+                    };
+                    accept = innovation_gate(
+                        &p_pred,
+                        &st.p_hat_xy,
+                        st.p_v[2],
+                        rg.gate_rel,
+                        rg.gate_min_px,
+                        rg.gate_area_rel,
+                    );
+                    if !accept {
+                        rs.events.frames_outlier += 1;
+                        let since = *rs.gate_closed_since.get_or_insert(t);
+                        if t - since > rg.gate_reset_s {
+                            // The target really moved (or the observer is lost): re-acquire.
+                            accept = true;
+                            rs.need_reacquire = true;
+                        }
+                    }
+                }
+                if accept {
+                    rs.gate_closed_since = None;
+                    rs.events.frames_accepted += 1;
+                    st.p_v = p_meas;
+                    st.sample_time = ts;
+                    rs.theta_c = theta_c;
+                    if !st.initialized {
+                        st.initialized = true;
+                        rs.a_ref = p_meas[2];
+                        rs.w_a = area_weight(rs.a_ref);
+                        (rs.gamma_perp, rs.gamma_z) = relative_adaptation_gains(
+                            rg.gamma_perp_rel,
+                            rg.gamma_z_rel,
+                            &rs.a_perp0,
+                            &rs.a_z0,
+                            rs.a_ref,
+                        );
+                        rs.need_reacquire = true;
+                    }
+                }
+            }
+        }
+
+        st.vision_ok = st.initialized && t - st.sample_time <= g.sample_timeout;
+        if st.vision_ok && !rs.was_ok && st.sample_time > f64::NEG_INFINITY && rs.events.frames_accepted > 1 {
+            rs.need_reacquire = true;
+        }
+        if !st.vision_ok && rs.was_ok {
+            rs.events.vision_lost += 1;
+        }
+        rs.was_ok = st.vision_ok;
+
+        let prev_u = st.u;
+        let mut d_p_hat = Vector2::zeros();
+        let mut d_a_perp = Vector6::zeros();
+        let mut d_a_z = Vector3::zeros();
+        let mut adapt = false;
+        let mut hold = !st.vision_ok;
+        if st.vision_ok {
+            let jp = j_perp_trig(&trig, &st.a_perp, self.axis);
+            let jz = j_z_trig(&trig, &st.a_z, self.axis);
+            // R9: the features now.
+            let p_v = if rg.latency_comp {
+                let jv_m = feature_jacobian(&jp, &jz, &st.p_v, &self.o_c);
+                predict_features(&st.p_v, &jv_m, &(theta - rs.theta_c))
+            } else {
+                st.p_v
+            };
+            if rs.need_reacquire {
+                // R8: start the transition from what is seen now; the observer restarts there.
+                st.p_hat_xy = Vector2::new(p_v[0], p_v[1]);
+                rs.delta = p_v - reference.p_vd;
+                rs.t_blend0 = t;
+                rs.need_reacquire = false;
+            }
+            let r = blended_reference(reference, &rs.delta, t - rs.t_blend0, rg.ref_blend_s);
+            let p_v_hat = Vector3::new(st.p_hat_xy[0], st.p_hat_xy[1], p_v[2]);
+            let jv = feature_jacobian(&jp, &jz, &p_v_hat, &self.o_c);
+            match scaled_damped_pinv(&jv, p_v[2], rg.pinv_eps_rel, rg.pinv_lambda_rel) {
+                Some((pinv, proj, l2)) => {
+                    if l2 > 0.0 {
+                        rs.events.regularised_steps += 1;
+                    }
+                    st.lambda2 = l2;
+                    let e = p_v_hat - r.p_vd;
+                    let v = r.dp_vd - Vector3::new(g.k_xy[0] * e[0], g.k_xy[1] * e[1], g.k_a * e[2]);
+                    let mut u = pinv * v;
+                    if let Some((k, phi_d)) = g.pitch_task {
+                        u += pitch_task(theta, &proj, &u, k, phi_d);
+                    }
+                    let ql = joint_limit_velocity(theta, &rg.joint_limits, rg.limit_margin, rg.limit_gain);
+                    u += (Matrix4::identity() - proj) * ql;
+                    (st.e_xy, st.e_o, st.e_a) = output_errors(&p_v, &st.p_hat_xy, &r.p_vd);
+                    let jpu = jp * u;
+                    let jzu = (jz * u)[0];
+                    d_p_hat = super::observer_rate(
+                        &jpu, jzu, &p_v, &self.o_c, &st.e_xy, &st.e_o, &g.k_o, &g.k_xy,
+                    );
+                    adapt = !in_dead_zone(&st.e_xy, &st.e_o, st.e_a, rs.w_a, rg.dead_zone_px);
+                    if adapt {
+                        let ybp = y_bar_perp_from(&y_perp_trig(&trig, &u, self.axis), &p_v);
+                        let ybz = y_bar_z_from(&y_z_trig(&trig, &u, self.axis), &p_v, &self.o_c);
+                        (d_a_perp, d_a_z) = super::adaptation_rates(
+                            &ybp,
+                            &ybz,
+                            &st.e_xy,
+                            &st.e_o,
+                            rs.w_a * st.e_a,
+                            &Vector6::repeat(rs.gamma_perp),
+                            &Vector3::repeat(rs.gamma_z),
+                        );
+                    }
+                    if rg.sigma_mod > 0.0 {
+                        d_a_perp += sigma_modification(rg.sigma_mod, &st.a_perp, &rs.a_perp0);
+                        d_a_z += sigma_modification(rg.sigma_mod, &st.a_z, &rs.a_z0);
+                    }
+                    if u.iter().all(|x| x.is_finite()) {
+                        st.u = u;
+                    } else {
+                        hold = true;
+                    }
+                }
+                None => hold = true,
+            }
+        }
+        if hold {
+            st.u = Vector4::zeros();
+            d_p_hat = Vector2::zeros();
+            d_a_perp = Vector6::zeros();
+            d_a_z = Vector3::zeros();
+            adapt = false;
+            rs.events.hold_steps += 1;
+        }
+        if !adapt {
+            rs.events.adaptation_frozen_steps += 1;
+        }
+
+        let filter = ReferenceFilter {
+            tau: g.ref_filter_tau,
+        };
+        let dq_r = if g.ref_filter_tau > 0.0 { st.dq_r } else { st.u };
+        let ddq_r = filter.acceleration(&st.u, &dq_r, &prev_u, dt);
+        let mut tau = match torque_law(
+            &mut self.regressor,
+            theta,
+            dtheta,
+            &dq_r,
+            &ddq_r,
+            &st.a_d,
+            &g.k_d,
+            &mut self.grad,
+        ) {
+            Ok(t) if t.iter().all(|v| v.is_finite()) => t,
+            _ => {
+                // Non-finite torque: damping only, no dynamics adaptation this period.
+                rs.events.hold_steps += 1;
+                self.grad.iter_mut().for_each(|x| *x = 0.0);
+                -g.k_d.component_mul(dtheta)
+            }
+        };
+        st.saturated = saturate(&mut tau, &g.tau_limit);
+        st.sigma = dtheta - dq_r;
+        st.ddq_r = ddq_r;
+        st.tau = tau;
+
+        // Explicit Euler, then projection (R4); non-finite updates are discarded.
+        let ph = st.p_hat_xy + d_p_hat * dt;
+        if ph.iter().all(|v| v.is_finite()) {
+            st.p_hat_xy = ph;
+        }
+        let ap = st.a_perp + d_a_perp * dt;
+        let az = st.a_z + d_a_z * dt;
+        if ap.iter().chain(az.iter()).all(|v| v.is_finite()) {
+            let (pp, pz) = rs.set.project(&ap, &az);
+            if pp != ap || pz != az {
+                rs.events.projection_steps += 1;
+            }
+            st.a_perp = pp;
+            st.a_z = pz;
+        }
+        if !hold && st.vision_ok {
+            let ok = self.grad.iter().all(|v| v.is_finite());
+            if ok {
+                for ((a, gr), gam) in st.a_d.iter_mut().zip(self.grad.iter()).zip(g.gamma_d.iter()) {
+                    *a -= dt * gam * gr;
+                }
+            }
+        }
+        let dq_r_next = if g.ref_filter_tau > 0.0 {
+            dq_r + ddq_r * dt
+        } else {
+            st.u
+        };
+        if dq_r_next.iter().all(|v| v.is_finite()) {
+            st.dq_r = dq_r_next;
+        } else {
+            st.dq_r = Vector4::zeros();
+        }
+        tau
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::leite::{y_bar_perp_from, y_bar_z_from};
+    use nalgebra::{Matrix2x6, Matrix3x6, RowVector3};
+
+    /// A small deterministic generator (xorshift) for the randomised identities.
+    struct Lcg(u64);
+    impl Lcg {
+        fn next(&mut self) -> f64 {
+            self.0 ^= self.0 << 13;
+            self.0 ^= self.0 >> 7;
+            self.0 ^= self.0 << 17;
+            (self.0 >> 11) as f64 / (1u64 << 53) as f64
+        }
+        fn range(&mut self, lo: f64, hi: f64) -> f64 {
+            lo + (hi - lo) * self.next()
+        }
+    }
+
+    fn random_set(rng: &mut Lcg) -> (ParamSet, Vector6<f64>, Vector3<f64>) {
+        let phi = rng.range(-3.0, 3.0);
+        let k = rng.range(0.5, 10.0);
+        let l = Vector3::new(0.42, 0.31, 0.36);
+        let ap0 = Vector6::new(
+            k * l[0] * phi.cos(),
+            k * l[1] * phi.cos(),
+            k * l[2] * phi.cos(),
+            k * l[0] * phi.sin(),
+            k * l[1] * phi.sin(),
+            k * l[2] * phi.sin(),
+        );
+        let az0 = l * rng.range(1e-3, 1e-1);
+        (ParamSet::around(&ap0, &az0, rng.range(1.5, 20.0)), ap0, az0)
+    }
+
+    /// R4, the property the Lyapunov argument uses: for every `θ ∈ C` and every update `z`,
+    /// `(Proj(z) − θ)ᵀ(Proj(z) − z) ≤ 0`, hence `|Proj(z) − θ| ≤ |z − θ|` (V never grows by
+    /// projecting); and `Proj(z) ∈ C`, the nearest point of `C` to `z`.
+    #[test]
+    fn projection_property_on_random_points() {
+        let mut rng = Lcg(0x9e3779b97f4a7c15);
+        for _ in 0..2000 {
+            let (set, ap0, az0) = random_set(&mut rng);
+            let scale = ap0.norm() * 30.0;
+            let zscale = az0.norm() * 30.0;
+            let zp = Vector6::from_fn(|_, _| rng.range(-scale, scale));
+            let zz = Vector3::from_fn(|_, _| rng.range(-zscale, zscale));
+            let (pp, pz) = set.project(&zp, &zz);
+            assert!(set.contains(&pp, &pz), "projection not in the set");
+            // A random member of the set: a random point projected.
+            let (tp, tz) = set.project(
+                &Vector6::from_fn(|_, _| rng.range(-scale, scale)),
+                &Vector3::from_fn(|_, _| rng.range(-zscale, zscale)),
+            );
+            let lhs = (pp - tp).dot(&(pp - zp)) + (pz - tz).dot(&(pz - zz));
+            let tol = 1e-9 * (scale * scale + zscale * zscale);
+            assert!(lhs <= tol, "(P − θ)ᵀ(P − z) = {lhs}");
+            assert!((pp - tp).norm_squared() + (pz - tz).norm_squared()
+                <= (zp - tp).norm_squared() + (zz - tz).norm_squared() + tol);
+            // Nearest point: no sampled member of the pair set is closer.
+            let x = Vector2::new(zp[0], zp[3]);
+            let p = Vector2::new(pp[0], pp[3]);
+            for _ in 0..50 {
+                let c = set.project(&Vector6::from_fn(|_, _| rng.range(-scale, scale)), &az0).0;
+                let q = Vector2::new(c[0], c[3]);
+                assert!((p - x).norm() <= (q - x).norm() + 1e-9 * scale);
+            }
+        }
+    }
+
+    /// R1: with `e_a` weighted by `w_a` in `V` and in the adaptation laws, every parameter cross
+    /// term of `V̇` cancels, for any weight (the identity behind `V̇ = −e_xyᵀK_xy e_xy − e_oᵀK_o e_o
+    /// − w_a k_a e_a²`).
+    #[test]
+    fn weighted_area_error_keeps_the_exact_cancellation() {
+        let mut rng = Lcg(12345);
+        for _ in 0..500 {
+            let yp = Matrix2x6::from_fn(|_, _| rng.range(-5.0, 5.0));
+            let yz = RowVector3::from_fn(|_, _| rng.range(-5.0, 5.0));
+            let p_v = Vector3::new(rng.range(0.0, 640.0), rng.range(0.0, 480.0), rng.range(100.0, 5000.0));
+            let o_c = Vector2::new(320.0, 240.0);
+            let ybp: Matrix3x6<f64> = y_bar_perp_from(&yp, &p_v);
+            let ybz = y_bar_z_from(&yz, &p_v, &o_c);
+            let dap = Vector6::from_fn(|_, _| rng.range(-1.0, 1.0));
+            let daz = Vector3::from_fn(|_, _| rng.range(-1e-2, 1e-2));
+            let e_xy = Vector2::new(rng.range(-50.0, 50.0), rng.range(-50.0, 50.0));
+            let e_o = Vector2::new(rng.range(-5.0, 5.0), rng.range(-5.0, 5.0));
+            let e_a = rng.range(-500.0, 500.0);
+            let w = area_weight(p_v[2]);
+            let (gp, gz) = (rng.range(0.01, 1.0), rng.range(1e-8, 1e-4));
+            let (rp, rz) = super::super::adaptation_rates(
+                &ybp,
+                &ybz,
+                &e_xy,
+                &e_o,
+                w * e_a,
+                &Vector6::repeat(gp),
+                &Vector3::repeat(gz),
+            );
+            let m = ybp * dap - ybz * daz;
+            let m_xy = Vector2::new(m[0], m[1]);
+            let v_dot = -e_xy.dot(&m_xy) + e_o.dot(&m_xy) + w * e_a * (ybz * daz)[2]
+                + dap.dot(&rp) / gp
+                + daz.dot(&rz) / gz;
+            let size = e_xy.norm() * m_xy.norm() + w * e_a.abs() * (ybz * daz)[2].abs() + 1.0;
+            assert!(v_dot.abs() < 1e-9 * size, "cross terms {v_dot}");
+        }
+    }
+
+    /// R2 + R3: under an image scaling by `s` (focal length or camera distance) the relative
+    /// adaptation rates and the command `u` are unchanged, and so is the relative damping.
+    #[test]
+    fn relative_gains_are_invariant_under_image_scaling() {
+        let mut rng = Lcg(777);
+        let o_c = Vector2::new(320.0, 240.0);
+        for _ in 0..200 {
+            let th = Vector4::from_fn(|_, _| rng.range(-2.0, 2.0));
+            let trig = Trig::new(&th);
+            let u = Vector4::from_fn(|_, _| rng.range(-0.5, 0.5));
+            let axis = crate::camera::OpticalAxis::MinusZ;
+            let l = Vector3::new(0.42, 0.31, 0.36);
+            let phi = rng.range(-3.0, 3.0);
+            let ap = crate::leite::a_perp(&l, 0.02, 500.0, phi).unwrap();
+            let az = crate::leite::a_z(&l, 0.02).unwrap();
+            let p = Vector3::new(rng.range(-100.0, 100.0), rng.range(-100.0, 100.0), rng.range(200.0, 3000.0));
+            let e_xy = Vector2::new(rng.range(-20.0, 20.0), rng.range(-20.0, 20.0));
+            let e_o = Vector2::new(rng.range(-2.0, 2.0), rng.range(-2.0, 2.0));
+            let e_a = rng.range(-200.0, 200.0);
+            let s = rng.range(0.5, 2.0);
+            let rates = |k: f64| {
+                let az_k = az / k;
+                let p_k = Vector3::new(o_c[0] + k * p[0], o_c[1] + k * p[1], k * k * p[2]);
+                let a_ref = k * k * p[2];
+                let (gp, gz) = relative_adaptation_gains(2.0, 20.0, &ap, &az_k, a_ref);
+                let ybp = y_bar_perp_from(&y_perp_trig(&trig, &u, axis), &p_k);
+                let ybz = y_bar_z_from(&y_z_trig(&trig, &u, axis), &p_k, &o_c);
+                let (rp, rz) = super::super::adaptation_rates(
+                    &ybp,
+                    &ybz,
+                    &(e_xy * k),
+                    &(e_o * k),
+                    area_weight(a_ref) * e_a * k * k,
+                    &Vector6::repeat(gp),
+                    &Vector3::repeat(gz),
+                );
+                let jv = feature_jacobian(
+                    &j_perp_trig(&trig, &ap, axis),
+                    &j_z_trig(&trig, &az_k, axis),
+                    &p_k,
+                    &o_c,
+                );
+                let (pinv, _, l2) = scaled_damped_pinv(&jv, p_k[2], 0.05, 0.05).unwrap();
+                let v = Vector3::new(k * e_xy[0], k * e_xy[1], k * k * e_a);
+                let smax2 = {
+                    let mut js = jv;
+                    for c in 0..4 {
+                        js[(2, c)] *= 0.5 / p_k[2].sqrt();
+                    }
+                    (js * js.transpose()).symmetric_eigenvalues().max()
+                };
+                (rp, rz * k, pinv * v, l2 / smax2)
+            };
+            let (rp1, rz1, u1, l1) = rates(1.0);
+            let (rps, rzs, us, ls) = rates(s);
+            assert!((rp1 - rps).norm() <= 1e-9 * (1.0 + rp1.norm()), "â⊥ rate");
+            assert!((rz1 - rzs).norm() <= 1e-9 * (1.0 + rz1.norm()), "â_z relative rate");
+            assert!((u1 - us).norm() <= 1e-8 * (1.0 + u1.norm()), "u");
+            assert!((l1 - ls).abs() <= 1e-9, "relative damping");
+        }
+    }
+
+    /// R3: away from singularity the scaled inverse is the Moore–Penrose inverse of Ĵ_v; at an
+    /// exact singularity it stays finite and bounded.
+    #[test]
+    fn scaled_pinv_is_exact_when_well_conditioned_and_bounded_at_a_singularity() {
+        let j = Matrix3x4::new(100.0, 20.0, -30.0, 10.0, 0.0, 150.0, 40.0, -20.0, 3e3, 1e3, 2e4, 5e3);
+        let (p, proj, l2) = scaled_damped_pinv(&j, 900.0, 0.05, 0.05).unwrap();
+        assert_eq!(l2, 0.0);
+        assert!((j * p - Matrix3::identity()).abs().max() < 1e-9);
+        assert!((proj * proj - proj).abs().max() < 1e-9);
+        let mut s = j;
+        let r = s.row(0) * 2.0;
+        s.set_row(1, &r);
+        let (p, _, l2) = scaled_damped_pinv(&s, 900.0, 0.05, 0.05).unwrap();
+        assert!(l2 > 0.0 && p.iter().all(|v| v.is_finite()));
+        assert!(scaled_damped_pinv(&Matrix3x4::zeros(), 900.0, 0.05, 0.05).is_none());
+        assert!(scaled_damped_pinv(&Matrix3x4::from_element(f64::NAN), 900.0, 0.05, 0.05).is_none());
+    }
+
+    /// R7: a +300 px detection fails the gate; a detection consistent with the observer passes,
+    /// however far the trajectory is (the gate never sees the reference).
+    #[test]
+    fn innovation_gate_rejects_300_px_but_not_a_consistent_detection() {
+        let p_hat = Vector2::new(300.0, 200.0);
+        let a = 900.0;
+        let seen = Vector3::new(302.0, 199.0, 905.0);
+        assert!(innovation_gate(&seen, &p_hat, a, 1.0, 15.0, 0.5));
+        assert!(!innovation_gate(&(seen + Vector3::new(300.0, 0.0, 0.0)), &p_hat, a, 1.0, 15.0, 0.5));
+        assert!(!innovation_gate(&Vector3::new(302.0, 199.0, 3000.0), &p_hat, a, 1.0, 15.0, 0.5));
+    }
+
+    /// R8: the blended reference starts at the measured features, reaches the trajectory, and its
+    /// rate is that of the trajectory plus at most `|δ|/T`.
+    #[test]
+    fn blended_reference_starts_at_the_measurement() {
+        let r = FeatureReference {
+            p_vd: Vector3::new(100.0, 50.0, 900.0),
+            dp_vd: Vector3::new(1.0, 2.0, 3.0),
+        };
+        let delta = Vector3::new(30.0, -10.0, 50.0);
+        let b0 = blended_reference(&r, &delta, 0.0, 1.0);
+        assert!((b0.p_vd - (r.p_vd + delta)).norm() < 1e-12);
+        assert!((b0.dp_vd - r.dp_vd).norm() <= delta.norm() + 1e-12);
+        let b = blended_reference(&r, &delta, 20.0, 1.0);
+        assert!((b.p_vd - r.p_vd).norm() < 1e-6);
+    }
+
+    /// R10: inside the margin the joint-limit velocity points away from the limit; outside it
+    /// is zero.
+    #[test]
+    fn joint_limit_velocity_pushes_away_from_limits() {
+        let lim = [[-2.0, 2.0]; 4];
+        let v = joint_limit_velocity(&Vector4::new(0.0, 1.9, -1.9, 1.0), &lim, 0.35, 2.0);
+        assert_eq!(v[0], 0.0);
+        assert!(v[1] < 0.0 && v[2] > 0.0 && v[3] == 0.0);
+    }
+}
