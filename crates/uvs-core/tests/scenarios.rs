@@ -126,7 +126,11 @@ fn scenario_files_round_trip() {
 #[test]
 fn builtin_metrics_match_the_pre_refactor_values() {
     for (name, rms, max_tau) in [
-        ("leite-translation/printed", 0.26737021979547637, 17.069100697051482),
+        (
+            "leite-translation/printed",
+            0.26737021979547637,
+            17.069100697051482,
+        ),
         ("wang-liu-circle", 0.4094885578169324, 12.816800006549002),
         ("ibvs-baseline", 0.9592766823415316, 14.268574543865833),
     ] {

@@ -111,6 +111,12 @@ fn d_limit_gain() -> f64 {
 fn d_limit_margin() -> f64 {
     RobustGains::default().limit_margin
 }
+fn d_u_max() -> f64 {
+    RobustGains::default().u_max
+}
+fn d_scale_id_s() -> f64 {
+    RobustGains::default().scale_id_s
+}
 
 /// `[controller]` of `kind = "leite"`: the gains of Table 1 and of its robust form.
 ///
@@ -198,6 +204,12 @@ pub struct LeiteConfig {
     pub limit_gain: f64,
     #[serde(default = "d_limit_margin")]
     pub limit_margin: f64,
+    /// Robust law: largest joint-velocity command (rad/s).
+    #[serde(default = "d_u_max")]
+    pub u_max: f64,
+    /// Robust law: window (s) of the initial scale identification (0: off).
+    #[serde(default = "d_scale_id_s")]
+    pub scale_id_s: f64,
 }
 
 fn validate(c: &LeiteConfig) -> Result<()> {
@@ -278,9 +290,7 @@ fn build(ctx: &BuildContext<'_>, table: &toml::Table) -> Result<Box<dyn Servo>> 
     let tau_limit = Vector4::from_column_slice(ctx.tau_limit);
     // The held pitch defaults to the initial pitch φ = θ2 − θ4 − θ6 (θ = URDF_SIGN ∘ q).
     let theta0: [f64; 4] = core::array::from_fn(|i| URDF_SIGN[i] * ctx.q0[i]);
-    let pitch_d = g
-        .pitch_d
-        .unwrap_or(theta0[1] - theta0[2] - theta0[3]);
+    let pitch_d = g.pitch_d.unwrap_or(theta0[1] - theta0[2] - theta0[3]);
     // URDF limits in the seed's convention: θ = s q maps [lo, hi] to [−hi, −lo] for s = −1.
     let mut joint_limits = [[f64::NEG_INFINITY, f64::INFINITY]; 4];
     for (i, l) in model.joint_limits().iter().enumerate().take(4) {
@@ -289,7 +299,11 @@ fn build(ctx: &BuildContext<'_>, table: &toml::Table) -> Result<Box<dyn Servo>> 
         } else {
             (f64::NEG_INFINITY, f64::INFINITY)
         };
-        joint_limits[i] = if URDF_SIGN[i] > 0.0 { [lo, hi] } else { [-hi, -lo] };
+        joint_limits[i] = if URDF_SIGN[i] > 0.0 {
+            [lo, hi]
+        } else {
+            [-hi, -lo]
+        };
     }
     let gains = LeiteGains {
         k_xy: Vector2::repeat(g.k_xy),
@@ -327,6 +341,8 @@ fn build(ctx: &BuildContext<'_>, table: &toml::Table) -> Result<Box<dyn Servo>> 
             limit_gain: g.limit_gain,
             limit_margin: g.limit_margin,
             joint_limits,
+            u_max: g.u_max,
+            scale_id_s: g.scale_id_s,
         },
     };
     let reg = ModelRegressor::new(model.clone(), SVector::from(URDF_SIGN))?;

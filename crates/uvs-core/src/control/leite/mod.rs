@@ -126,12 +126,16 @@ impl LeiteGains {
             r.ref_blend_s,
             r.limit_gain,
             r.limit_margin,
+            r.u_max,
+            r.scale_id_s,
         ];
         check_finite("gains.robust", &vals)?;
         if vals.iter().any(|v| *v < 0.0)
             || r.param_ratio <= 1.0
             || r.pinv_eps_rel <= 0.0
-            || r.joint_limits.iter().any(|[lo, hi]| lo.is_nan() || hi.is_nan() || lo > hi)
+            || r.joint_limits
+                .iter()
+                .any(|[lo, hi]| lo.is_nan() || hi.is_nan() || lo > hi)
         {
             return Err(UvsError::Domain {
                 arg: "gains.robust",
@@ -848,5 +852,74 @@ mod tests {
             "adaptation frozen while blind"
         );
         assert!(dth.norm() < 1e-3, "arm at rest: |dθ| = {}", dth.norm());
+    }
+
+    /// The robust law on the double integrator: a start 30 px off the trajectory, one +300 px
+    /// detection at 10 s (rejected by the gate, R7) and a 3 s occlusion from 15 s (hold, then a
+    /// smooth resume, R8): it still tracks to < 0.5 px over the last 20 %.
+    #[test]
+    fn robust_law_rejects_an_outlier_and_survives_an_occlusion() {
+        let s = setup();
+        let l = planar_lengths(&Links::SEED);
+        let beta = depth_to_area_beta(800.0, 0.1).unwrap();
+        let ap0 = a_perp(&(l * 1.3), beta * 0.7, 800.0 * 1.3, 0.9).unwrap();
+        let az0 = a_z(&(l * 1.3), beta * 0.7).unwrap();
+        let mut g = gains();
+        g.law = LeiteLaw::Robust;
+        let masses = [1.0, 2.0, 0.5, 0.3];
+        let mut ctl = LeiteController::new(
+            g,
+            OpticalAxis::MinusZ,
+            s.cam.o_c,
+            PointMasses,
+            ap0,
+            az0,
+            &[0.5, 1.0, 0.25, 0.15],
+        )
+        .unwrap();
+        let mut th = Vector4::new(0.2, 0.3, -1.8, 2.1);
+        let mut dth = Vector4::zeros();
+        let p0 = features(&s, &th) + Vector3::new(30.0, 0.0, 0.0);
+        let dt = 1e-3;
+        let n = 30_000;
+        let mut max_xy = 0.0f64;
+        let mut max_jump = 0.0f64;
+        let mut last_u = Vector4::zeros();
+        for k in 0..n {
+            let t = k as f64 * dt;
+            let w = 0.4;
+            let p_vd = p0 + Vector3::new(30.0 * (w * t).sin(), 25.0 * (1.0 - (w * t).cos()), 0.0);
+            let dp_vd = Vector3::new(30.0 * w * (w * t).cos(), 25.0 * w * (w * t).sin(), 0.0);
+            let meas = features(&s, &th);
+            let sample = if k == 10_000 {
+                Some((t, meas + Vector3::new(300.0, 0.0, 0.0)))
+            } else if (15_000..18_000).contains(&k) {
+                None
+            } else {
+                Some((t, meas))
+            };
+            let tau = ctl
+                .step(t, dt, &th, &dth, sample, &FeatureReference { p_vd, dp_vd })
+                .unwrap();
+            let u = ctl.state().u;
+            if k > 100 {
+                max_jump = max_jump.max((u - last_u).amax());
+            }
+            last_u = u;
+            if k > n * 4 / 5 {
+                let e = meas - p_vd;
+                max_xy = max_xy.max(Vector2::new(e.x, e.y).norm());
+            }
+            for i in 0..4 {
+                dth[i] += dt * tau[i] / masses[i];
+            }
+            th += dth * dt;
+        }
+        let ev = *ctl.events();
+        assert_eq!(ev.frames_outlier, 1, "{ev:?}");
+        assert_eq!(ev.vision_lost, 1, "{ev:?}");
+        assert!(ev.hold_steps >= 2900, "{ev:?}");
+        assert!(max_xy < 0.5, "image error over the last 20 %: {max_xy} px");
+        assert!(max_jump < 0.2, "u jumped by {max_jump} rad/s in one period");
     }
 }

@@ -72,6 +72,10 @@ pub struct RobustGains {
     pub limit_margin: f64,
     /// Joint limits `[lo, hi]` in the seed's convention (θ1, θ2, θ4, θ6); infinite: none.
     pub joint_limits: [[f64; 2]; 4],
+    /// Largest joint-velocity command (rad/s) of [`limit_command`].
+    pub u_max: f64,
+    /// Window (s) of the initial scale identification [`scale_from_motion`] (0: off).
+    pub scale_id_s: f64,
 }
 
 impl Default for RobustGains {
@@ -93,8 +97,37 @@ impl Default for RobustGains {
             limit_gain: 2.0,
             limit_margin: 0.35,
             joint_limits: [[f64::NEG_INFINITY, f64::INFINITY]; 4],
+            u_max: 1.2,
+            scale_id_s: 0.5,
         }
     }
+}
+
+/// R11 (theory.md § Robust, "R11 velocity bound"): `u ← u · min(1, u_max/max_i|u_i|)` (the
+/// direction is kept; `Ĵ_v u` becomes `κ(ṗ_vd' − K_v e)`, `κ ∈ (0, 1]`).
+pub fn limit_command(u: &Vector4<f64>, u_max: f64) -> Vector4<f64> {
+    let m = u.amax();
+    if u_max > 0.0 && m > u_max {
+        u * (u_max / m)
+    } else {
+        *u
+    }
+}
+
+/// R12 (theory.md § Robust, "R12 initial scale"): the least-squares factor `c` with
+/// `M_k ≈ c P_k` between the measured feature displacements `M_k = p(t_k) − p(t_0)` and those
+/// predicted by the current estimate, `P_k = Σ Ĵ_v Δθ`, over the frames of the first window:
+/// `c = Σ M_kᵀP_k / Σ |P_k|²`. `None` when the predicted motion is below `min_rms` (too little
+/// excitation for the noise) or `c ≤ 0`.
+pub fn scale_from_motion(sum_mp: f64, sum_pp: f64, count: u32, min_rms: f64) -> Option<f64> {
+    if count == 0 || !(sum_pp.is_finite() && sum_mp.is_finite()) {
+        return None;
+    }
+    if !(sum_pp > 0.0) || (sum_pp / count as f64).sqrt() < min_rms {
+        return None;
+    }
+    let c = sum_mp / sum_pp;
+    (c > 0.0).then_some(c)
 }
 
 /// R1 (theory.md § Robust, "R1 area weight"): the weight `w_a = 1/(4 a_ref)` of the area error in
@@ -180,7 +213,8 @@ pub fn scaled_damped_pinv(
 /// its projections onto the line and the circle and their two intersections — the projection of a
 /// point onto a convex set lies on one face or at a vertex).
 pub fn project_pair(x: &Vector2<f64>, n: &Vector2<f64>, r_lo: f64, r_hi: f64) -> Vector2<f64> {
-    let feasible = |p: &Vector2<f64>| p.dot(n) >= r_lo - 1e-12 * r_hi && p.norm() <= r_hi * (1.0 + 1e-12);
+    let feasible =
+        |p: &Vector2<f64>| p.dot(n) >= r_lo - 1e-12 * r_hi && p.norm() <= r_hi * (1.0 + 1e-12);
     if feasible(x) {
         return *x;
     }
@@ -262,7 +296,11 @@ impl ParamSet {
 
     /// The Euclidean projection of `(a⊥, a_z)` onto the set (block by block: the set is a
     /// product of convex sets).
-    pub fn project(&self, a_perp: &Vector6<f64>, a_z: &Vector3<f64>) -> (Vector6<f64>, Vector3<f64>) {
+    pub fn project(
+        &self,
+        a_perp: &Vector6<f64>,
+        a_z: &Vector3<f64>,
+    ) -> (Vector6<f64>, Vector3<f64>) {
         let mut p = *a_perp;
         for i in 0..3 {
             if self.r_hi[i].is_finite() {
@@ -324,7 +362,12 @@ pub fn innovation_gate(
 /// `p_vd'(t) = p_vd(t) + δ e^{−(t−t₀)/T}`, `ṗ_vd' = ṗ_vd − (δ/T) e^{−(t−t₀)/T}`, with
 /// `δ = p_v(t₀) − p_vd(t₀)` the offset at (re)acquisition: it starts at the measured features and
 /// reaches the trajectory exponentially, with bounded rate `|δ|/T`.
-pub fn blended_reference(r: &FeatureReference, delta: &Vector3<f64>, elapsed: f64, t_blend: f64) -> FeatureReference {
+pub fn blended_reference(
+    r: &FeatureReference,
+    delta: &Vector3<f64>,
+    elapsed: f64,
+    t_blend: f64,
+) -> FeatureReference {
     if !(t_blend > 0.0) {
         return *r;
     }
@@ -338,7 +381,11 @@ pub fn blended_reference(r: &FeatureReference, delta: &Vector3<f64>, elapsed: f6
 /// R9 (theory.md § Robust, "R9 latency"): the features now from the measurement captured when the
 /// joints were at `θ_c`: `p_v ≈ p_v(t_c) + Ĵ_v (θ − θ_c)` (first order, with the current
 /// estimate); the area is kept positive.
-pub fn predict_features(p_meas: &Vector3<f64>, j_v: &Matrix3x4<f64>, dtheta: &Vector4<f64>) -> Vector3<f64> {
+pub fn predict_features(
+    p_meas: &Vector3<f64>,
+    j_v: &Matrix3x4<f64>,
+    dtheta: &Vector4<f64>,
+) -> Vector3<f64> {
     let p = p_meas + j_v * dtheta;
     if p.iter().all(|v| v.is_finite()) && p[2] > 0.25 * p_meas[2] {
         p
@@ -350,7 +397,12 @@ pub fn predict_features(p_meas: &Vector3<f64>, j_v: &Matrix3x4<f64>, dtheta: &Ve
 /// R10 (theory.md § Robust, "R10 joint limits"): `q̇₀ = −k_l ∇H`,
 /// `H = Σ ½ pen_i²/m` with `pen_i` the depth of `θ_i` inside the margin `m` of its limits; the
 /// command adds `(I − Ĵ_v^†Ĵ_v) q̇₀` (null space of the image task).
-pub fn joint_limit_velocity(theta: &Vector4<f64>, limits: &[[f64; 2]; 4], margin: f64, gain: f64) -> Vector4<f64> {
+pub fn joint_limit_velocity(
+    theta: &Vector4<f64>,
+    limits: &[[f64; 2]; 4],
+    margin: f64,
+    gain: f64,
+) -> Vector4<f64> {
     let mut v = Vector4::zeros();
     if !(margin > 0.0) {
         return v;
@@ -364,6 +416,25 @@ pub fn joint_limit_velocity(theta: &Vector4<f64>, limits: &[[f64; 2]; 4], margin
         }
     }
     v
+}
+
+/// R10: how deep the deepest joint is inside its limit margin, in `[0, 1]` (0 outside every
+/// margin, 1 at a limit): the weight `(1 − act)²` of the pitch task.
+pub fn limit_activation(theta: &Vector4<f64>, limits: &[[f64; 2]; 4], margin: f64) -> f64 {
+    if !(margin > 0.0) {
+        return 0.0;
+    }
+    let mut a: f64 = 0.0;
+    for i in 0..4 {
+        let [lo, hi] = limits[i];
+        if lo.is_finite() {
+            a = a.max((lo + margin - theta[i]) / margin);
+        }
+        if hi.is_finite() {
+            a = a.max((theta[i] - (hi - margin)) / margin);
+        }
+    }
+    a.clamp(0.0, 1.0)
 }
 
 /// History of the joint angles for [`predict_features`] (fixed size, allocation-free).
@@ -386,6 +457,16 @@ pub struct RobustState {
     pub gate_closed_since: Option<f64>,
     pub was_ok: bool,
     pub need_reacquire: bool,
+    /// Initial scale identification (R12): start time, start features, integrated prediction,
+    /// sums `ΣMᵀP`, `Σ|P|²` for the centroid and the area, frame count; `done` once applied.
+    pub id_t0: f64,
+    pub id_p0: Vector3<f64>,
+    pub id_pred: Vector3<f64>,
+    pub id_theta: Vector4<f64>,
+    pub id_sums: [f64; 6],
+    pub id_count: u32,
+    pub id_started: bool,
+    pub id_done: bool,
     hist_t: [f64; THETA_HISTORY],
     hist_q: [Vector4<f64>; THETA_HISTORY],
     hist_head: usize,
@@ -409,6 +490,14 @@ impl RobustState {
             gate_closed_since: None,
             was_ok: false,
             need_reacquire: true,
+            id_t0: 0.0,
+            id_p0: Vector3::zeros(),
+            id_pred: Vector3::zeros(),
+            id_theta: Vector4::zeros(),
+            id_sums: [0.0; 6],
+            id_count: 0,
+            id_started: false,
+            id_done: false,
             hist_t: [f64::NEG_INFINITY; THETA_HISTORY],
             hist_q: [Vector4::zeros(); THETA_HISTORY],
             hist_head: 0,
@@ -498,6 +587,30 @@ impl<R: SlotineLiRegressor<4>> LeiteController<R> {
                     st.p_v = p_meas;
                     st.sample_time = ts;
                     rs.theta_c = theta_c;
+                    if rg.scale_id_s > 0.0 && !rs.id_done && st.initialized {
+                        if !rs.id_started {
+                            rs.id_started = true;
+                            rs.id_t0 = ts;
+                            rs.id_p0 = p_meas;
+                            rs.id_pred = Vector3::zeros();
+                            rs.id_theta = theta_c;
+                        } else {
+                            let jp = j_perp_trig(&trig, &st.a_perp, self.axis);
+                            let jz = j_z_trig(&trig, &st.a_z, self.axis);
+                            let jv = feature_jacobian(&jp, &jz, &p_meas, &self.o_c);
+                            rs.id_pred += jv * (theta_c - rs.id_theta);
+                            rs.id_theta = theta_c;
+                            let m = p_meas - rs.id_p0;
+                            let pr = rs.id_pred;
+                            rs.id_sums[0] += m[0] * pr[0] + m[1] * pr[1];
+                            rs.id_sums[1] += pr[0] * pr[0] + pr[1] * pr[1];
+                            rs.id_sums[2] += m[2] * pr[2];
+                            rs.id_sums[3] += pr[2] * pr[2];
+                            rs.id_sums[4] += m[0] * m[0] + m[1] * m[1];
+                            rs.id_sums[5] += m[2] * m[2];
+                            rs.id_count += 1;
+                        }
+                    }
                     if !st.initialized {
                         st.initialized = true;
                         rs.a_ref = p_meas[2];
@@ -515,8 +628,42 @@ impl<R: SlotineLiRegressor<4>> LeiteController<R> {
             }
         }
 
+        if rs.id_started && !rs.id_done && t - rs.id_t0 > rg.scale_id_s {
+            // Noise floor of the fit: 2 px of measured centroid motion, 2 px of √a on the area.
+            // Without enough motion the window extends, up to 4 windows.
+            let n = rs.id_count.max(1) as f64;
+            let sa = 4.0 * rs.a_ref.max(1.0).sqrt();
+            let moved_xy = (rs.id_sums[4] / n).sqrt() >= 2.0;
+            let moved_a = (rs.id_sums[5] / n).sqrt() >= sa;
+            let expired = t - rs.id_t0 > 4.0 * rg.scale_id_s;
+            if (moved_xy && moved_a) || expired {
+                rs.id_done = true;
+                let lim = rg.param_ratio;
+                if moved_a {
+                    if let Some(c) =
+                        scale_from_motion(rs.id_sums[2], rs.id_sums[3], rs.id_count, 0.0)
+                    {
+                        st.a_z *= c.clamp(1.0 / lim, lim);
+                    }
+                }
+                if moved_xy {
+                    if let Some(c) =
+                        scale_from_motion(rs.id_sums[0], rs.id_sums[1], rs.id_count, 0.0)
+                    {
+                        st.a_perp *= c.clamp(1.0 / lim, lim);
+                    }
+                }
+                let (pp, pz) = rs.set.project(&st.a_perp, &st.a_z);
+                st.a_perp = pp;
+                st.a_z = pz;
+            }
+        }
         st.vision_ok = st.initialized && t - st.sample_time <= g.sample_timeout;
-        if st.vision_ok && !rs.was_ok && st.sample_time > f64::NEG_INFINITY && rs.events.frames_accepted > 1 {
+        if st.vision_ok
+            && !rs.was_ok
+            && st.sample_time > f64::NEG_INFINITY
+            && rs.events.frames_accepted > 1
+        {
             rs.need_reacquire = true;
         }
         if !st.vision_ok && rs.was_ok {
@@ -557,13 +704,23 @@ impl<R: SlotineLiRegressor<4>> LeiteController<R> {
                     }
                     st.lambda2 = l2;
                     let e = p_v_hat - r.p_vd;
-                    let v = r.dp_vd - Vector3::new(g.k_xy[0] * e[0], g.k_xy[1] * e[1], g.k_a * e[2]);
+                    let v =
+                        r.dp_vd - Vector3::new(g.k_xy[0] * e[0], g.k_xy[1] * e[1], g.k_a * e[2]);
                     let mut u = pinv * v;
+                    let act = limit_activation(theta, &rg.joint_limits, rg.limit_margin);
                     if let Some((k, phi_d)) = g.pitch_task {
-                        u += pitch_task(theta, &proj, &u, k, phi_d);
+                        // The pitch task yields to the joint-limit task near a limit.
+                        let w = (1.0 - act).powi(2);
+                        u += pitch_task(theta, &proj, &u, k * w, phi_d) * w;
                     }
-                    let ql = joint_limit_velocity(theta, &rg.joint_limits, rg.limit_margin, rg.limit_gain);
+                    let ql = joint_limit_velocity(
+                        theta,
+                        &rg.joint_limits,
+                        rg.limit_margin,
+                        rg.limit_gain,
+                    );
                     u += (Matrix4::identity() - proj) * ql;
+                    let u = limit_command(&u, rg.u_max);
                     (st.e_xy, st.e_o, st.e_a) = output_errors(&p_v, &st.p_hat_xy, &r.p_vd);
                     let jpu = jp * u;
                     let jzu = (jz * u)[0];
@@ -612,7 +769,11 @@ impl<R: SlotineLiRegressor<4>> LeiteController<R> {
         let filter = ReferenceFilter {
             tau: g.ref_filter_tau,
         };
-        let dq_r = if g.ref_filter_tau > 0.0 { st.dq_r } else { st.u };
+        let dq_r = if g.ref_filter_tau > 0.0 {
+            st.dq_r
+        } else {
+            st.u
+        };
         let ddq_r = filter.acceleration(&st.u, &dq_r, &prev_u, dt);
         let mut tau = match torque_law(
             &mut self.regressor,
@@ -655,7 +816,12 @@ impl<R: SlotineLiRegressor<4>> LeiteController<R> {
         if !hold && st.vision_ok {
             let ok = self.grad.iter().all(|v| v.is_finite());
             if ok {
-                for ((a, gr), gam) in st.a_d.iter_mut().zip(self.grad.iter()).zip(g.gamma_d.iter()) {
+                for ((a, gr), gam) in st
+                    .a_d
+                    .iter_mut()
+                    .zip(self.grad.iter())
+                    .zip(g.gamma_d.iter())
+                {
                     *a -= dt * gam * gr;
                 }
             }
@@ -732,13 +898,17 @@ mod tests {
             let lhs = (pp - tp).dot(&(pp - zp)) + (pz - tz).dot(&(pz - zz));
             let tol = 1e-9 * (scale * scale + zscale * zscale);
             assert!(lhs <= tol, "(P − θ)ᵀ(P − z) = {lhs}");
-            assert!((pp - tp).norm_squared() + (pz - tz).norm_squared()
-                <= (zp - tp).norm_squared() + (zz - tz).norm_squared() + tol);
+            assert!(
+                (pp - tp).norm_squared() + (pz - tz).norm_squared()
+                    <= (zp - tp).norm_squared() + (zz - tz).norm_squared() + tol
+            );
             // Nearest point: no sampled member of the pair set is closer.
             let x = Vector2::new(zp[0], zp[3]);
             let p = Vector2::new(pp[0], pp[3]);
             for _ in 0..50 {
-                let c = set.project(&Vector6::from_fn(|_, _| rng.range(-scale, scale)), &az0).0;
+                let c = set
+                    .project(&Vector6::from_fn(|_, _| rng.range(-scale, scale)), &az0)
+                    .0;
                 let q = Vector2::new(c[0], c[3]);
                 assert!((p - x).norm() <= (q - x).norm() + 1e-9 * scale);
             }
@@ -754,7 +924,11 @@ mod tests {
         for _ in 0..500 {
             let yp = Matrix2x6::from_fn(|_, _| rng.range(-5.0, 5.0));
             let yz = RowVector3::from_fn(|_, _| rng.range(-5.0, 5.0));
-            let p_v = Vector3::new(rng.range(0.0, 640.0), rng.range(0.0, 480.0), rng.range(100.0, 5000.0));
+            let p_v = Vector3::new(
+                rng.range(0.0, 640.0),
+                rng.range(0.0, 480.0),
+                rng.range(100.0, 5000.0),
+            );
             let o_c = Vector2::new(320.0, 240.0);
             let ybp: Matrix3x6<f64> = y_bar_perp_from(&yp, &p_v);
             let ybz = y_bar_z_from(&yz, &p_v, &o_c);
@@ -776,7 +950,9 @@ mod tests {
             );
             let m = ybp * dap - ybz * daz;
             let m_xy = Vector2::new(m[0], m[1]);
-            let v_dot = -e_xy.dot(&m_xy) + e_o.dot(&m_xy) + w * e_a * (ybz * daz)[2]
+            let v_dot = -e_xy.dot(&m_xy)
+                + e_o.dot(&m_xy)
+                + w * e_a * (ybz * daz)[2]
                 + dap.dot(&rp) / gp
                 + daz.dot(&rz) / gz;
             let size = e_xy.norm() * m_xy.norm() + w * e_a.abs() * (ybz * daz)[2].abs() + 1.0;
@@ -799,7 +975,11 @@ mod tests {
             let phi = rng.range(-3.0, 3.0);
             let ap = crate::leite::a_perp(&l, 0.02, 500.0, phi).unwrap();
             let az = crate::leite::a_z(&l, 0.02).unwrap();
-            let p = Vector3::new(rng.range(-100.0, 100.0), rng.range(-100.0, 100.0), rng.range(200.0, 3000.0));
+            let p = Vector3::new(
+                rng.range(-100.0, 100.0),
+                rng.range(-100.0, 100.0),
+                rng.range(200.0, 3000.0),
+            );
             let e_xy = Vector2::new(rng.range(-20.0, 20.0), rng.range(-20.0, 20.0));
             let e_o = Vector2::new(rng.range(-2.0, 2.0), rng.range(-2.0, 2.0));
             let e_a = rng.range(-200.0, 200.0);
@@ -840,7 +1020,10 @@ mod tests {
             let (rp1, rz1, u1, l1) = rates(1.0);
             let (rps, rzs, us, ls) = rates(s);
             assert!((rp1 - rps).norm() <= 1e-9 * (1.0 + rp1.norm()), "â⊥ rate");
-            assert!((rz1 - rzs).norm() <= 1e-9 * (1.0 + rz1.norm()), "â_z relative rate");
+            assert!(
+                (rz1 - rzs).norm() <= 1e-9 * (1.0 + rz1.norm()),
+                "â_z relative rate"
+            );
             assert!((u1 - us).norm() <= 1e-8 * (1.0 + u1.norm()), "u");
             assert!((l1 - ls).abs() <= 1e-9, "relative damping");
         }
@@ -850,7 +1033,9 @@ mod tests {
     /// exact singularity it stays finite and bounded.
     #[test]
     fn scaled_pinv_is_exact_when_well_conditioned_and_bounded_at_a_singularity() {
-        let j = Matrix3x4::new(100.0, 20.0, -30.0, 10.0, 0.0, 150.0, 40.0, -20.0, 3e3, 1e3, 2e4, 5e3);
+        let j = Matrix3x4::new(
+            100.0, 20.0, -30.0, 10.0, 0.0, 150.0, 40.0, -20.0, 3e3, 1e3, 2e4, 5e3,
+        );
         let (p, proj, l2) = scaled_damped_pinv(&j, 900.0, 0.05, 0.05).unwrap();
         assert_eq!(l2, 0.0);
         assert!((j * p - Matrix3::identity()).abs().max() < 1e-9);
@@ -861,7 +1046,9 @@ mod tests {
         let (p, _, l2) = scaled_damped_pinv(&s, 900.0, 0.05, 0.05).unwrap();
         assert!(l2 > 0.0 && p.iter().all(|v| v.is_finite()));
         assert!(scaled_damped_pinv(&Matrix3x4::zeros(), 900.0, 0.05, 0.05).is_none());
-        assert!(scaled_damped_pinv(&Matrix3x4::from_element(f64::NAN), 900.0, 0.05, 0.05).is_none());
+        assert!(
+            scaled_damped_pinv(&Matrix3x4::from_element(f64::NAN), 900.0, 0.05, 0.05).is_none()
+        );
     }
 
     /// R7: a +300 px detection fails the gate; a detection consistent with the observer passes,
@@ -872,8 +1059,22 @@ mod tests {
         let a = 900.0;
         let seen = Vector3::new(302.0, 199.0, 905.0);
         assert!(innovation_gate(&seen, &p_hat, a, 1.0, 15.0, 0.5));
-        assert!(!innovation_gate(&(seen + Vector3::new(300.0, 0.0, 0.0)), &p_hat, a, 1.0, 15.0, 0.5));
-        assert!(!innovation_gate(&Vector3::new(302.0, 199.0, 3000.0), &p_hat, a, 1.0, 15.0, 0.5));
+        assert!(!innovation_gate(
+            &(seen + Vector3::new(300.0, 0.0, 0.0)),
+            &p_hat,
+            a,
+            1.0,
+            15.0,
+            0.5
+        ));
+        assert!(!innovation_gate(
+            &Vector3::new(302.0, 199.0, 3000.0),
+            &p_hat,
+            a,
+            1.0,
+            15.0,
+            0.5
+        ));
     }
 
     /// R8: the blended reference starts at the measured features, reaches the trajectory, and its
