@@ -323,7 +323,8 @@ fn scenario_controller_step_allocates_nothing() {
                         Err(_) => errs += 1,
                     }
                 }
-                // Error paths: a non-finite joint state, a non-finite corner.
+                // Error path: a non-finite joint state. A non-finite corner is a sensor fault: the
+                // safety layer withholds the frame and counts it (no error).
                 let inp = &rec[rec.len() - 1];
                 let mut q = inp.q;
                 q[0] = f64::NAN;
@@ -346,7 +347,8 @@ fn scenario_controller_step_allocates_nothing() {
                 );
                 errs += 100 * usize::from(r.is_err());
             });
-            assert_eq!(errs, 110, "{kind:?} {label}: only the bad inputs fail");
+            assert_eq!(errs, 10, "{kind:?} {label}: only the bad joint state fails");
+            assert_eq!(sc.events().frames_invalid, 1, "{kind:?} {label}");
             for (i, (t, inp)) in taus.iter().zip(rec.iter()).enumerate().skip(1) {
                 assert_eq!(*t, inp.tau, "{kind:?} {label}: step {i}");
             }

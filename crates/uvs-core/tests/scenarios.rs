@@ -96,7 +96,10 @@ fn builtin_metrics_match_the_pre_refactor_values() {
         ("wang-liu-circle", 0.4094885578169324, 12.816800006549002),
         ("ibvs-baseline", 0.9592766823415316, 14.268574543865833),
     ] {
-        let m = run_named(name).metrics;
+        let (mut s, urdf) = load(name);
+        // Law parity: the bare law, without the joint-limit shield added since.
+        s.safety.joint_limit_shield = false;
+        let m = run(&s, &urdf, None).unwrap().metrics;
         assert!(
             (m.rms_px_last - rms).abs() < 1e-6,
             "{name}: rms {} vs {rms}",

@@ -14,6 +14,7 @@
 pub mod ibvs;
 pub mod leite;
 pub mod registry;
+pub mod safety;
 pub mod servo;
 pub mod wang_liu;
 

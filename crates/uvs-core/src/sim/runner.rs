@@ -8,6 +8,9 @@ use super::plant::Plant;
 use super::scenario::{Scenario, TrajectoryConfig};
 use super::trajectory::{Circle, Translation};
 use crate::control::registry::{BuildContext, Registry};
+use crate::control::safety::{
+    FrameGate, FrameVerdict, JointLimitShield, JointSampleGate, SafetyConfig,
+};
 use crate::control::servo::{Desired, Events, Features, Frame, Servo, Telemetry, Trajectory};
 use crate::dynamics::Model;
 use crate::error::{Result, UvsError};
@@ -100,6 +103,10 @@ pub struct ScenarioController {
     n: usize,
     /// Law-independent events (frame timing, joint samples, joint-limit shield).
     events: Events,
+    safety: SafetyConfig,
+    frame_gate: FrameGate,
+    joint_gate: JointSampleGate,
+    shield: JointLimitShield,
 }
 
 impl ScenarioController {
@@ -196,7 +203,12 @@ impl ScenarioController {
             )));
         }
         let n = model.dof();
+        let limits = model.joint_limits().to_vec();
         Ok(ScenarioController {
+            safety: s.safety.clone(),
+            frame_gate: FrameGate::new(),
+            joint_gate: JointSampleGate::new(&limits),
+            shield: JointLimitShield::new(&limits, &tau_limit, &s.safety),
             servo,
             model,
             camera: cam,
@@ -257,6 +269,12 @@ impl ScenarioController {
     /// One control period at time `t`: `q`, `dq` of the active joints (URDF convention),
     /// `frame` the newest camera frame if one arrived — its capture time and the marker's four
     /// corners — or `None`. Returns the saturated torques (URDF convention).
+    ///
+    /// The step runs inside the safety layer ([`crate::control::safety`], switched by the
+    /// scenario's `[safety]`): stale, future-stamped and non-finite frames are withheld from the
+    /// law, physically impossible joint samples are replaced by their prediction, and the
+    /// joint-limit shield acts on the law's torques near the limits. Errors only for invalid
+    /// calls (wrong lengths, non-finite joint state or time).
     pub fn step(
         &mut self,
         t: f64,
@@ -266,8 +284,45 @@ impl ScenarioController {
         frame: Option<(f64, &[Vector2<f64>; 4])>,
     ) -> Result<&[f64]> {
         let n = self.n;
-        let frame = frame.map(|(t_capture, corners)| Frame { t_capture, corners });
-        self.servo.step(t, dt, q, dq, frame, &mut self.tau[..n])?;
+        crate::error::check_len("q", n, q.len())?;
+        crate::error::check_len("dq", n, dq.len())?;
+        crate::error::check_finite("q", q)?;
+        crate::error::check_finite("dq", dq)?;
+        let frame = match frame {
+            Some((tc, corners)) if self.safety.frame_gate => {
+                match self.frame_gate.admit(t, tc, corners, &mut self.events) {
+                    FrameVerdict::Accepted => Some(Frame {
+                        t_capture: tc,
+                        corners,
+                    }),
+                    _ => None,
+                }
+            }
+            Some((tc, corners)) => {
+                self.events.frames_accepted += 1;
+                Some(Frame {
+                    t_capture: tc,
+                    corners,
+                })
+            }
+            None => None,
+        };
+        let mut qf = [0.0; N_MAX];
+        let mut dqf = [0.0; N_MAX];
+        if self.safety.joint_gate {
+            self.joint_gate
+                .filter(dt, q, dq, &mut qf[..n], &mut dqf[..n], &mut self.events);
+        } else {
+            qf[..n].copy_from_slice(q);
+            dqf[..n].copy_from_slice(dq);
+        }
+        self.servo
+            .step(t, dt, &qf[..n], &dqf[..n], frame, &mut self.tau[..n])?;
+        if self.safety.joint_limit_shield
+            && self.shield.apply(&qf[..n], &dqf[..n], &mut self.tau[..n])
+        {
+            self.events.joint_limit_steps += 1;
+        }
         Ok(&self.tau[..n])
     }
 

@@ -44,6 +44,10 @@ pub struct Scenario {
     pub controller: toml::Table,
     pub estimates: EstimatesConfig,
     pub trajectory: TrajectoryConfig,
+    /// `[safety]`: the law-independent safety layer (frame gate, joint-sample gate,
+    /// joint-limit shield); on by default.
+    #[serde(default)]
+    pub safety: crate::control::safety::SafetyConfig,
 }
 
 /// `[robot]`: the arm, the joints that move, where it starts and where the marker sits.
@@ -368,6 +372,7 @@ impl Scenario {
         if self.log_every == 0 {
             return bad("log_every must be at least 1");
         }
+        self.safety.validate()?;
         let r = &self.robot;
         let n = r.active_joints.as_ref().map_or(0, Vec::len);
         if n == 0 || n > crate::wang_liu::N_MAX {

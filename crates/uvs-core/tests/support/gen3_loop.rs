@@ -92,7 +92,10 @@ pub struct Setup {
 
 impl Setup {
     pub fn new(kind: Kind) -> Setup {
-        let scenario = kind.scenario();
+        let mut scenario = kind.scenario();
+        // The harness steps the bare law; the joint-limit shield of the safety layer (tested in
+        // `control::safety`) would change the torques near the limits.
+        scenario.safety.joint_limit_shield = false;
         let model = scenario_model(&scenario, GEN3_URDF).expect("gen3 urdf");
         let cam = PinholeCamera::from_config(&scenario.camera).expect("camera");
         let k = ScenarioController::new(&scenario, GEN3_URDF)
