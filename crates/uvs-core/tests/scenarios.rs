@@ -112,3 +112,25 @@ fn builtin_metrics_match_the_pre_refactor_values() {
         );
     }
 }
+
+/// The IBVS baseline can invert the adaptive laws' initial (wrong) camera: with no camera
+/// error it is the calibrated baseline exactly; with an error it runs differently.
+#[test]
+fn ibvs_initial_estimate_camera_is_the_perturbed_one() {
+    let (mut s, urdf) = load("ibvs-baseline");
+    s.duration_s = 2.0;
+    s.estimates.focal_error = 0.0;
+    s.estimates.camera_error = 0.0;
+    s.estimates.camera_rotation_deg = 0.0;
+    let cal = run(&s, &urdf, None).unwrap().metrics;
+    s.controller
+        .insert("camera_estimate".into(), "initial-estimate".into());
+    let same = run(&s, &urdf, None).unwrap().metrics;
+    assert_eq!(cal.rms_px_last, same.rms_px_last);
+    s.estimates.camera_error = 0.3;
+    s.estimates.camera_rotation_deg = 10.0;
+    let wrong = run(&s, &urdf, None).unwrap().metrics;
+    assert!((wrong.rms_px_last - cal.rms_px_last).abs() > 1e-3, "{wrong:?}");
+    s.controller.insert("camera_estimate".into(), "nope".into());
+    assert!(run(&s, &urdf, None).is_err());
+}

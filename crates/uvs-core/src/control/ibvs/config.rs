@@ -6,7 +6,7 @@
 use super::IbvsController;
 use crate::control::registry::{normalize_as, parse_config, BuildContext, LawEntry};
 use crate::control::servo::{check_joint_args, Features, Frame, PointReference, Servo, Telemetry};
-use crate::control::wang_liu::config::{feature_points, joint_gains};
+use crate::control::wang_liu::config::{feature_points, joint_gains, perturbed_camera};
 use crate::control::NullSpaceTask;
 use crate::error::{Result, UvsError};
 use serde::{Deserialize, Serialize};
@@ -42,12 +42,32 @@ pub struct IbvsConfig {
     /// Gain of the joint-centring null-space task (redundant arms only; 0 disables it).
     #[serde(default = "default_null_gain")]
     pub null_space_gain: f64,
+    /// The camera the baseline inverts: `"calibrated"` (the true camera with
+    /// `estimates.focal_error`, the default) or `"initial-estimate"` (the same wrong camera the
+    /// adaptive laws start from: `estimates.camera_error` and `camera_rotation_deg` applied by
+    /// [`crate::control::wang_liu::config::perturbed_camera`]) — the baseline a sweep reports
+    /// beside the adaptive laws given the same wrong parameters.
+    #[serde(default = "default_camera_estimate")]
+    pub camera_estimate: String,
+}
+
+fn default_camera_estimate() -> String {
+    "calibrated".into()
 }
 
 fn validate(c: &IbvsConfig) -> Result<()> {
     if !matches!(c.points, 1 | 4) {
         return Err(UvsError::Model(
             "scenario: controller.points must be 1 or 4".into(),
+        ));
+    }
+    if !matches!(
+        c.camera_estimate.as_str(),
+        "calibrated" | "initial-estimate"
+    ) {
+        return Err(UvsError::Model(
+            "scenario: controller.camera_estimate must be \"calibrated\" or \"initial-estimate\""
+                .into(),
         ));
     }
     if c.k_v.is_empty() || c.k_v.len() > crate::wang_liu::N_MAX {
@@ -64,18 +84,25 @@ fn normalize(t: &toml::Table) -> Result<toml::Table> {
 
 fn build(ctx: &BuildContext<'_>, table: &toml::Table) -> Result<Box<dyn Servo>> {
     let g: IbvsConfig = parse_config(table)?;
+    validate(&g)?;
     let n = ctx.model.dof();
-    let fe = 1.0 + ctx.scenario.estimates.focal_error;
-    let mut cal = *ctx.camera;
-    cal.fx *= fe;
-    cal.fy *= fe;
+    let est = &ctx.scenario.estimates;
+    let m_cal = if g.camera_estimate == "initial-estimate" {
+        perturbed_camera(ctx.camera, est.camera_error, est.camera_rotation_deg)
+    } else {
+        let fe = 1.0 + est.focal_error;
+        let mut cal = *ctx.camera;
+        cal.fx *= fe;
+        cal.fy *= fe;
+        cal.projection_matrix()
+    };
     let pts_local = feature_points(ctx, g.points);
     let k_v = joint_gains("k_v", &g.k_v, n)?;
     let null_space = (n > 2 * g.points && g.null_space_gain > 0.0)
         .then(|| NullSpaceTask::from_limits(g.null_space_gain, ctx.model.joint_limits()))
         .transpose()?;
     let ctl = IbvsController::new(
-        cal.projection_matrix(),
+        m_cal,
         ctx.model.clone(),
         ctx.model.tip_link(),
         &pts_local,
