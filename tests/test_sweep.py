@@ -316,6 +316,29 @@ def test_a_sweep_row_is_the_run_of_its_scenario(tmp_path):
         assert row["success"] == (m["rms_px_last"] < 1.0 and m["torque_within_limits"])
 
 
+def test_ibvs_uncalibrated_is_the_baseline_with_the_adaptive_laws_wrong_camera(tmp_path):
+    """The variant runs the IBVS law on the initial wrong camera the adaptive laws start from;
+    the plain "ibvs" stays the calibrated baseline, and the two differ on a draw with an error."""
+    env = Envelope.load(_env_file(tmp_path, SMALL))
+    names = ["ibvs", "ibvs-uncalibrated"]
+    env.check(names)
+    d = env.draw(4, 0, names)
+    cal, unc = d.scenarios["ibvs"], d.scenarios["ibvs-uncalibrated"]
+    assert unc["controller"]["kind"] == "ibvs"
+    assert unc["controller"]["camera_estimate"] == "initial-estimate"
+    assert cal["controller"].get("camera_estimate", "calibrated") == "calibrated"
+    assert {k: v for k, v in unc.items() if k != "controller"} == {
+        k: v for k, v in cal.items() if k != "controller"
+    }
+    unc["estimates"]["camera_error"], unc["estimates"]["camera_rotation_deg"] = 0.3, 10.0
+    _, m_cal = uvs.run_rust(cal, 2.0)
+    _, m_unc = uvs.run_rust(unc, 2.0)
+    assert m_cal["rms_px_last"] != m_unc["rms_px_last"]
+    out = tmp_path / "v.parquet"
+    sweep(env, n=2, seed=4, out=out, workers=1, controllers=",".join(names))
+    assert sorted(set(read_results(out).column("controller").to_pylist())) == names
+
+
 def test_runs_that_fail_are_rows_not_crashes(tmp_path):
     # A latency beyond the camera queue makes the runner refuse the run: an error row each.
     text = (

@@ -71,7 +71,19 @@ GEOMETRY_KEYS = (
     "start_offset_px",
 )
 
-CONTROLLER_KINDS = ("leite", "wang-liu", "ibvs")
+CONTROLLER_KINDS = ("leite", "wang-liu", "ibvs", "ibvs-uncalibrated")
+#: Named variants of a law: (its kind, the keys set on top of its gains). "ibvs-uncalibrated"
+#: is the IBVS baseline inverting the adaptive laws' initial wrong camera (the same
+#: ``estimates.camera_error`` and ``camera_rotation_deg``), the comparison the robustness
+#: figures report beside the adaptive laws; "ibvs" is the calibrated (trackability) baseline.
+VARIANTS = {"ibvs-uncalibrated": ("ibvs", {"camera_estimate": "initial-estimate"})}
+
+
+def law_kind(name: str) -> str:
+    """The registry kind of a sweep controller name (a kind, or a variant of one)."""
+    return VARIANTS.get(name, (name, {}))[0]
+
+
 #: The built-in scenario whose gains a controller gets when the envelope gives none.
 _CANONICAL = {"leite": "leite-translation", "wang-liu": "wang-liu-circle", "ibvs": "ibvs-baseline"}
 _KIND_ALIASES = {"wang_liu": "wang-liu", "wangliu": "wang-liu"}
@@ -591,7 +603,7 @@ class Envelope:
             k = normalize_kind(kind)
             if not isinstance(sec, Mapping):
                 raise _err(f"controllers.{kind} must be a table of gains")
-            sections[k] = {**dict(sec), "kind": k}
+            sections[k] = {**dict(sec), "kind": law_kind(k)}
         env = Envelope(
             name=name,
             source=source if source is not None else json.dumps(data, sort_keys=True),
@@ -636,6 +648,9 @@ class Envelope:
         kind = normalize_kind(kind)
         if kind in self.controller_sections:
             return _copy(self.controller_sections[kind])
+        if kind in VARIANTS:
+            law, extra = VARIANTS[kind]
+            return {**self.controller_section(law), **extra}
         if self.base["controller"]["kind"] == kind:
             return _copy(self.base["controller"])
         if kind in self._builtin_sections:
