@@ -291,3 +291,48 @@ def test_bad_input_raises_value_error(tmp_path):
     assert (
         uvs.Robot.from_urdf(branch, tip_link="target_link", locked={"finger_joint": 0.1}).dof == 7
     )
+
+
+def test_out_arrays_receive_the_result_and_bad_ones_are_refused():
+    r = gen3()
+    n = r.dof
+    q, dq, ddq = state(n)
+    calls = {
+        "mass_matrix": ((q,), (n, n)),
+        "coriolis_matrix": ((q, dq), (n, n)),
+        "gravity": ((q,), (n,)),
+        "inverse_dynamics": ((q, dq, ddq), (n,)),
+        "regressor": ((q, dq, dq, ddq), (n, 10 * n)),
+        "forward_dynamics": ((q, dq, ddq), (n,)),
+    }
+    for name, (args, shape) in calls.items():
+        f = getattr(r, name)
+        want = f(*args)
+        out = np.full(shape, np.nan)
+        got = f(*args, out=out)
+        assert got is out, name
+        np.testing.assert_array_equal(out, want, err_msg=name)
+        # lists convert the same way as arrays
+        np.testing.assert_array_equal(f(*[list(a) for a in args]), want, err_msg=name)
+        for bad in (
+            np.zeros(shape[::-1] if len(shape) == 2 else (n + 1,)),
+            np.zeros(shape, np.float32),
+        ):
+            if bad.shape == shape and bad.dtype == np.float64:
+                continue
+            with pytest.raises(ValueError, match="out"):
+                f(*args, out=bad)
+        ro = np.zeros(shape)
+        ro.flags.writeable = False
+        with pytest.raises(ValueError, match="out"):
+            f(*args, out=ro)
+    # the fast path still checks lengths and finiteness, naming the argument
+    with pytest.raises(ValueError, match="dq: expected length"):
+        r.inverse_dynamics(q, dq[:-1], ddq)
+    bad = dq.copy()
+    bad[2] = np.nan
+    with pytest.raises(ValueError, match="dq: contains a non-finite"):
+        r.coriolis_matrix(q, bad)
+    # a non-contiguous view takes the general path and gives the same result
+    qq = np.repeat(q, 2)[::2]
+    np.testing.assert_array_equal(r.gravity(qq), r.gravity(q))

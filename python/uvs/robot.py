@@ -169,37 +169,41 @@ class Robot:
 
     # --- dynamics ----------------------------------------------------------------------------
 
-    def mass_matrix(self, q) -> np.ndarray:
-        """M(q) (composite-rigid-body algorithm)."""
-        return self._m.mass_matrix(q)
+    def mass_matrix(self, q, out=None) -> np.ndarray:
+        """M(q) (composite-rigid-body algorithm).
 
-    def coriolis_matrix(self, q, dq) -> np.ndarray:
+        Every dynamics call takes an optional ``out``: a C-contiguous float64 array of the
+        result's shape that receives the result (and is returned), for loops that call at a
+        high rate without allocating."""
+        return self._m.mass_matrix(q, out)
+
+    def coriolis_matrix(self, q, dq, out=None) -> np.ndarray:
         """The Christoffel-consistent C(q, q̇): ``Ṁ − 2C`` is skew-symmetric."""
-        return self._m.coriolis_matrix(q, dq)
+        return self._m.coriolis_matrix(q, dq, out)
 
-    def gravity(self, q) -> np.ndarray:
+    def gravity(self, q, out=None) -> np.ndarray:
         """g(q)."""
-        return self._m.gravity(q)
+        return self._m.gravity(q, out)
 
-    def inverse_dynamics(self, q, dq, ddq) -> np.ndarray:
+    def inverse_dynamics(self, q, dq, ddq, out=None) -> np.ndarray:
         """τ = M(q) q̈ + C(q, q̇) q̇ + g(q) (recursive Newton–Euler)."""
-        return self._m.inverse_dynamics(q, dq, ddq)
+        return self._m.inverse_dynamics(q, dq, ddq, out)
 
     def slotine_li(self, q, dq, dq_r, ddq_r, params=None) -> np.ndarray:
         """τ = M(q) q̈_r + C(q, q̇) q̇_r + g(q) for ``params`` (default: the URDF's), in one pass."""
         return self._m.slotine_li(q, dq, dq_r, ddq_r, params)
 
-    def regressor(self, q, dq, dq_r, ddq_r) -> np.ndarray:
+    def regressor(self, q, dq, dq_r, ddq_r, out=None) -> np.ndarray:
         """Y(q, q̇, q̇_r, q̈_r), dof × 10·dof, with ``Y @ π == slotine_li(q, dq, dq_r, ddq_r, π)``."""
-        return self._m.regressor(q, dq, dq_r, ddq_r)
+        return self._m.regressor(q, dq, dq_r, ddq_r, out)
 
     def regressor_transpose_mul(self, q, dq, dq_r, ddq_r, sigma) -> np.ndarray:
         """Yᵀσ (length 10·dof) without forming Y, for adaptation laws."""
         return self._m.regressor_transpose_mul(q, dq, dq_r, ddq_r, sigma)
 
-    def forward_dynamics(self, q, dq, tau) -> np.ndarray:
+    def forward_dynamics(self, q, dq, tau, out=None) -> np.ndarray:
         """q̈ = M(q)⁻¹ (τ − C(q, q̇) q̇ − g(q))."""
-        return self._m.forward_dynamics(q, dq, tau)
+        return self._m.forward_dynamics(q, dq, tau, out)
 
     def __repr__(self) -> str:
         return (

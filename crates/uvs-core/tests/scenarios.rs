@@ -130,7 +130,10 @@ fn ibvs_initial_estimate_camera_is_the_perturbed_one() {
     s.estimates.camera_error = 0.3;
     s.estimates.camera_rotation_deg = 10.0;
     let wrong = run(&s, &urdf, None).unwrap().metrics;
-    assert!((wrong.rms_px_last - cal.rms_px_last).abs() > 1e-3, "{wrong:?}");
+    assert!(
+        (wrong.rms_px_last - cal.rms_px_last).abs() > 1e-3,
+        "{wrong:?}"
+    );
     s.controller.insert("camera_estimate".into(), "nope".into());
     assert!(run(&s, &urdf, None).is_err());
 }

@@ -1,7 +1,7 @@
 //! `uvs._core` bindings of `uvs_core::dynamics`: the class `RobotModel` (a Model plus its Data
 //! workspace) and the inertial-parameter helpers. Conversion and validation only.
 
-use numpy::{PyArray1, PyArray2};
+use numpy::{PyArray1, PyArray2, PyArrayMethods, PyUntypedArrayMethods};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use uvs_core::dynamics::{self, Data, Inertial, Model, UrdfOptions};
@@ -13,6 +13,10 @@ use crate::convert::{core_err, dvector, finite_result, matrix, scalar, to_py_dma
 pub struct RobotModel {
     model: Model,
     data: Data,
+    /// Scratch copies of the joint-space arguments and the result (allocated once per model, so
+    /// a call converts without allocating beyond its returned array).
+    args: [Vec<f64>; 5],
+    res: Vec<f64>,
 }
 
 fn model_err(e: uvs_core::UvsError) -> PyErr {
@@ -48,8 +52,18 @@ impl RobotModel {
         let model =
             Model::from_urdf_str_with(xml, &base, tip_link, active.as_deref(), &locked_ref, &opts)
                 .map_err(model_err)?;
+        Ok(RobotModel::new(model))
+    }
+
+    fn new(model: Model) -> RobotModel {
+        let n = model.dof();
         let data = Data::new(&model);
-        Ok(RobotModel { model, data })
+        RobotModel {
+            data,
+            args: std::array::from_fn(|_| vec![0.0; n]),
+            res: vec![0.0; 10 * n * n.max(1)],
+            model,
+        }
     }
 
     fn link(&self, name: &str) -> PyResult<usize> {
@@ -59,6 +73,14 @@ impl RobotModel {
                 "link: unknown link '{name}'; the model has {known:?}"
             ))
         })
+    }
+
+    /// Reads the joint-space arguments `objs` (named `names`) into the scratch vectors.
+    fn read_args(&mut self, names: &[&str], objs: &[&Bound<'_, PyAny>]) -> PyResult<()> {
+        for ((name, obj), dst) in names.iter().zip(objs).zip(self.args.iter_mut()) {
+            read_joint_vector(name, obj, dst)?;
+        }
+        Ok(())
     }
 
     fn joint_vec(&self, name: &str, obj: &Bound<'_, PyAny>) -> PyResult<Vec<f64>> {
@@ -72,6 +94,99 @@ impl RobotModel {
         }
         Ok(v)
     }
+}
+
+/// Reads a finite vector of exactly `dst.len()` numbers into `dst`: a contiguous float64 NumPy
+/// array is copied straight from its buffer (no intermediate array, no allocation); anything
+/// else goes through [`dvector`] and its checks and messages.
+fn read_joint_vector(name: &str, obj: &Bound<'_, PyAny>, dst: &mut [f64]) -> PyResult<()> {
+    let n = dst.len();
+    if let Ok(a) = obj.cast::<PyArray1<f64>>() {
+        if let Ok(r) = a.try_readonly() {
+            if let Ok(src) = r.as_slice() {
+                if src.len() != n {
+                    return Err(PyValueError::new_err(format!(
+                        "{name}: expected length {n}, got {}",
+                        src.len()
+                    )));
+                }
+                if src.iter().any(|v| !v.is_finite()) {
+                    return Err(PyValueError::new_err(format!(
+                        "{name}: contains a non-finite value"
+                    )));
+                }
+                dst.copy_from_slice(src);
+                return Ok(());
+            }
+        }
+    }
+    let v = dvector(name, obj)?;
+    if v.len() != n {
+        return Err(PyValueError::new_err(format!(
+            "{name}: expected length {n}, got {}",
+            v.len()
+        )));
+    }
+    dst.copy_from_slice(&v);
+    Ok(())
+}
+
+/// The result as a new (len,) array, or written into `out` (a C-contiguous float64 array of
+/// that shape, returned).
+fn vector_out<'py>(
+    py: Python<'py>,
+    out: Option<&Bound<'py, PyAny>>,
+    values: &[f64],
+) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    match out {
+        None => Ok(PyArray1::from_slice(py, values)),
+        Some(o) => {
+            let a = o.cast::<PyArray1<f64>>().map_err(|_| {
+                PyValueError::new_err("out: expected a float64 array of 1 dimension")
+            })?;
+            write_out(a.try_readwrite(), values, &[values.len()], a.shape())?;
+            Ok(a.clone())
+        }
+    }
+}
+
+/// The result as a new (rows, cols) array, or written into `out` (returned).
+fn matrix_out<'py>(
+    py: Python<'py>,
+    out: Option<&Bound<'py, PyAny>>,
+    rows: usize,
+    cols: usize,
+    values: &[f64],
+) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    let a = match out {
+        None => PyArray2::<f64>::zeros(py, [rows, cols], false),
+        Some(o) => o
+            .cast::<PyArray2<f64>>()
+            .map_err(|_| PyValueError::new_err("out: expected a float64 array of 2 dimensions"))?
+            .clone(),
+    };
+    write_out(a.try_readwrite(), values, &[rows, cols], a.shape())?;
+    Ok(a)
+}
+
+fn write_out<D: numpy::ndarray::Dimension>(
+    rw: Result<numpy::PyReadwriteArray<'_, f64, D>, numpy::BorrowError>,
+    values: &[f64],
+    want: &[usize],
+    shape: &[usize],
+) -> PyResult<()> {
+    if shape != want {
+        return Err(PyValueError::new_err(format!(
+            "out: expected shape {want:?}, got {shape:?}"
+        )));
+    }
+    let mut rw =
+        rw.map_err(|_| PyValueError::new_err("out: the array is not writeable (or borrowed)"))?;
+    let dst = rw
+        .as_slice_mut()
+        .map_err(|_| PyValueError::new_err("out: the array must be C-contiguous"))?;
+    dst.copy_from_slice(values);
+    Ok(())
 }
 
 #[pymethods]
@@ -175,16 +290,14 @@ impl RobotModel {
             .clone()
             .with_gravity([g[0], g[1], g[2]])
             .map_err(core_err)?;
-        let data = Data::new(&model);
-        Ok(RobotModel { model, data })
+        Ok(RobotModel::new(model))
     }
 
     /// A copy of this model with other inertial parameters (10 per body).
     fn with_parameters(&self, params: &Bound<'_, PyAny>) -> PyResult<RobotModel> {
         let p = dvector("params", params)?;
         let model = self.model.clone().with_parameters(&p).map_err(core_err)?;
-        let data = Data::new(&model);
-        Ok(RobotModel { model, data })
+        Ok(RobotModel::new(model))
     }
 
     fn parameters<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
@@ -239,61 +352,69 @@ impl RobotModel {
         Ok(to_py_dmatrix(py, 3, n, &j))
     }
 
+    #[pyo3(signature = (q, out=None))]
     fn mass_matrix<'py>(
         &mut self,
         py: Python<'py>,
         q: &Bound<'py, PyAny>,
+        out: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        let q = self.joint_vec("q", q)?;
+        self.read_args(&["q"], &[q])?;
         let n = self.model.dof();
-        let mut m = vec![0.0; n * n];
-        dynamics::mass_matrix(&self.model, &mut self.data, &q, &mut m).map_err(core_err)?;
-        finite_result("mass_matrix", &m)?;
-        Ok(to_py_dmatrix(py, n, n, &m))
+        let m = &mut self.res[..n * n];
+        dynamics::mass_matrix(&self.model, &mut self.data, &self.args[0], m).map_err(core_err)?;
+        finite_result("mass_matrix", m)?;
+        matrix_out(py, out, n, n, m)
     }
 
+    #[pyo3(signature = (q, dq, out=None))]
     fn coriolis_matrix<'py>(
         &mut self,
         py: Python<'py>,
         q: &Bound<'py, PyAny>,
         dq: &Bound<'py, PyAny>,
+        out: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        let q = self.joint_vec("q", q)?;
-        let dq = self.joint_vec("dq", dq)?;
+        self.read_args(&["q", "dq"], &[q, dq])?;
         let n = self.model.dof();
-        let mut c = vec![0.0; n * n];
-        dynamics::coriolis_matrix(&self.model, &mut self.data, &q, &dq, &mut c)
-            .map_err(core_err)?;
-        finite_result("coriolis_matrix", &c)?;
-        Ok(to_py_dmatrix(py, n, n, &c))
+        let [a0, a1, ..] = &self.args;
+        let c = &mut self.res[..n * n];
+        dynamics::coriolis_matrix(&self.model, &mut self.data, a0, a1, c).map_err(core_err)?;
+        finite_result("coriolis_matrix", c)?;
+        matrix_out(py, out, n, n, c)
     }
 
+    #[pyo3(signature = (q, out=None))]
     fn gravity<'py>(
         &mut self,
         py: Python<'py>,
         q: &Bound<'py, PyAny>,
+        out: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let q = self.joint_vec("q", q)?;
-        let mut g = vec![0.0; self.model.dof()];
-        dynamics::gravity(&self.model, &mut self.data, &q, &mut g).map_err(core_err)?;
-        finite_result("gravity", &g)?;
-        Ok(PyArray1::from_slice(py, &g))
+        self.read_args(&["q"], &[q])?;
+        let n = self.model.dof();
+        let g = &mut self.res[..n];
+        dynamics::gravity(&self.model, &mut self.data, &self.args[0], g).map_err(core_err)?;
+        finite_result("gravity", g)?;
+        vector_out(py, out, g)
     }
 
+    #[pyo3(signature = (q, dq, ddq, out=None))]
     fn inverse_dynamics<'py>(
         &mut self,
         py: Python<'py>,
         q: &Bound<'py, PyAny>,
         dq: &Bound<'py, PyAny>,
         ddq: &Bound<'py, PyAny>,
+        out: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let q = self.joint_vec("q", q)?;
-        let dq = self.joint_vec("dq", dq)?;
-        let ddq = self.joint_vec("ddq", ddq)?;
-        let mut t = vec![0.0; self.model.dof()];
-        dynamics::rnea(&self.model, &mut self.data, &q, &dq, &ddq, &mut t).map_err(core_err)?;
-        finite_result("inverse_dynamics", &t)?;
-        Ok(PyArray1::from_slice(py, &t))
+        self.read_args(&["q", "dq", "ddq"], &[q, dq, ddq])?;
+        let n = self.model.dof();
+        let [a0, a1, a2, ..] = &self.args;
+        let t = &mut self.res[..n];
+        dynamics::rnea(&self.model, &mut self.data, a0, a1, a2, t).map_err(core_err)?;
+        finite_result("inverse_dynamics", t)?;
+        vector_out(py, out, t)
     }
 
     #[pyo3(signature = (q, dq, dq_r, ddq_r, params=None))]
@@ -327,6 +448,7 @@ impl RobotModel {
         Ok(PyArray1::from_slice(py, &t))
     }
 
+    #[pyo3(signature = (q, dq, dq_r, ddq_r, out=None))]
     fn regressor<'py>(
         &mut self,
         py: Python<'py>,
@@ -334,17 +456,15 @@ impl RobotModel {
         dq: &Bound<'py, PyAny>,
         dq_r: &Bound<'py, PyAny>,
         ddq_r: &Bound<'py, PyAny>,
+        out: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        let q = self.joint_vec("q", q)?;
-        let dq = self.joint_vec("dq", dq)?;
-        let dq_r = self.joint_vec("dq_r", dq_r)?;
-        let ddq_r = self.joint_vec("ddq_r", ddq_r)?;
+        self.read_args(&["q", "dq", "dq_r", "ddq_r"], &[q, dq, dq_r, ddq_r])?;
         let n = self.model.dof();
-        let mut y = vec![0.0; n * 10 * n];
-        dynamics::regressor(&self.model, &mut self.data, &q, &dq, &dq_r, &ddq_r, &mut y)
-            .map_err(core_err)?;
-        finite_result("regressor", &y)?;
-        Ok(to_py_dmatrix(py, n, 10 * n, &y))
+        let [a0, a1, a2, a3, ..] = &self.args;
+        let y = &mut self.res[..n * 10 * n];
+        dynamics::regressor(&self.model, &mut self.data, a0, a1, a2, a3, y).map_err(core_err)?;
+        finite_result("regressor", y)?;
+        matrix_out(py, out, n, 10 * n, y)
     }
 
     #[allow(clippy::too_many_arguments)]
@@ -378,21 +498,22 @@ impl RobotModel {
         Ok(PyArray1::from_slice(py, &out))
     }
 
+    #[pyo3(signature = (q, dq, tau, out=None))]
     fn forward_dynamics<'py>(
         &mut self,
         py: Python<'py>,
         q: &Bound<'py, PyAny>,
         dq: &Bound<'py, PyAny>,
         tau: &Bound<'py, PyAny>,
+        out: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let q = self.joint_vec("q", q)?;
-        let dq = self.joint_vec("dq", dq)?;
-        let tau = self.joint_vec("tau", tau)?;
-        let mut a = vec![0.0; self.model.dof()];
-        dynamics::forward_dynamics(&self.model, &mut self.data, &q, &dq, &tau, &mut a)
-            .map_err(core_err)?;
-        finite_result("forward_dynamics", &a)?;
-        Ok(PyArray1::from_slice(py, &a))
+        self.read_args(&["q", "dq", "tau"], &[q, dq, tau])?;
+        let n = self.model.dof();
+        let [a0, a1, a2, ..] = &self.args;
+        let a = &mut self.res[..n];
+        dynamics::forward_dynamics(&self.model, &mut self.data, a0, a1, a2, a).map_err(core_err)?;
+        finite_result("forward_dynamics", a)?;
+        vector_out(py, out, a)
     }
 }
 

@@ -337,9 +337,68 @@ fn crba(model: &Model, data: &mut Data) {
 
 /// The Christoffel-consistent Coriolis matrix C(q, q̇) (n×n row-major):
 /// `C_ij = Σ_k Γ_ijk q̇_k` with `Γ_ijk = ½(∂M_ij/∂q_k + ∂M_ik/∂q_j − ∂M_jk/∂q_i)`, so that
-/// `Ṁ − 2C` is skew-symmetric and `C(q, x)·y = C(q, y)·x`. Column k is the Slotine–Li torque
-/// with `q̇_r = e_k`, `q̈_r = 0` and no gravity.
+/// `Ṁ − 2C` is skew-symmetric and `C(q, x)·y = C(q, y)·x`: the C of the Slotine–Li torque
+/// ([`slotine_li`] with `q̈_r = 0`, no gravity, is `C·q̇_r`).
+///
+/// Computed in O(n²) by one forward and one backward pass in base coordinates
+/// ([`coriolis_matrix_by_columns`] is the n-pass reference it is tested against). With `J_k` the
+/// base-frame motion axis of joint k, `v_k` the spatial velocity of body k, `J̇_k = v_{k−1}×J_k`,
+/// and per body `A_i = ½(v_i×*I_i − I_i v_i× + (I_i v_i)×̄*)` (the Slotine–Li body term `B_i`
+/// minus `I_i v_i×`), the composite sums `A^c_m`, `I^c_m` over the subtree of body m give
+/// `C_lk = J_lᵀ (A^c_m J_k + I^c_m J̇_k)`, `m = max(l, k)` (docs/theory.md, "Coriolis matrix").
 pub fn coriolis_matrix(
+    model: &Model,
+    data: &mut Data,
+    q: &[f64],
+    dq: &[f64],
+    c_out: &mut [f64],
+) -> Result<()> {
+    check_data(model, data)?;
+    let n = model.n;
+    check_vec("q", q, n)?;
+    check_vec("dq", dq, n)?;
+    check_out("c_out", c_out, n * n)?;
+    kinematics(model, data, q);
+    let mut v_prev = Sv::ZERO;
+    for i in 0..n {
+        let x = &data.xworld[i];
+        let a = x.r * model.axes[i];
+        let j = Sv::new(a, x.p.cross(&a));
+        let v = v_prev.add(&j.scale(dq[i]));
+        let iw = model.inertias[i].to_parent(x);
+        let b = &mut data.cor[i];
+        b.j = j;
+        b.dj = v_prev.cross_motion(&j);
+        b.set_body(&iw, &v);
+        b.iw = iw;
+        v_prev = v;
+    }
+    for i in (1..n).rev() {
+        let (lo, hi) = data.cor.split_at_mut(i);
+        lo[i - 1].accumulate(&hi[0]);
+    }
+    for m in 0..n {
+        let b = &data.cor[m];
+        // Column m above the diagonal (l <= m): J_l · (A^c_m J_m + I^c_m J̇_m).
+        let f = b.apply(&b.j).add(&b.iw.mul(&b.dj));
+        for l in 0..=m {
+            c_out[l * n + m] = data.cor[l].j.dot(&f);
+        }
+        // Row m left of the diagonal (k < m): (A^c_mᵀ J_m)·J_k + (I^c_m J_m)·J̇_k.
+        let g = b.apply_transpose(&b.j);
+        let h = b.iw.mul(&b.j);
+        for k in 0..m {
+            let ck = &data.cor[k];
+            c_out[m * n + k] = g.dot(&ck.j) + h.dot(&ck.dj);
+        }
+    }
+    Ok(())
+}
+
+/// [`coriolis_matrix`] column by column: column k is the Slotine–Li torque with `q̇_r = e_k`,
+/// `q̈_r = 0` and no gravity (n recursive passes). The reference the O(n²) algorithm is tested
+/// against.
+pub fn coriolis_matrix_by_columns(
     model: &Model,
     data: &mut Data,
     q: &[f64],
@@ -399,8 +458,21 @@ pub fn gravity(model: &Model, data: &mut Data, q: &[f64], g_out: &mut [f64]) -> 
     check_vec("q", q, model.n)?;
     check_out("g_out", g_out, model.n)?;
     kinematics(model, data, q);
-    forward_pass(model, data, Src::Zero, Src::Zero, Src::Zero, true);
-    backward_pass(model, data, None, g_out);
+    // One backward pass over composite masses and first moments in base coordinates:
+    // τ_i = −a_i · ((h^c_i − m^c_i p_i) × g), with a_i, p_i the joint's axis and origin, m^c_i
+    // and h^c_i = Σ m_j c_j the mass and first moment of the bodies it carries (∂V/∂q_i for
+    // V = −Σ m_j gᵀc_j; checked against RNEA and ∂V/∂q in the tests).
+    let g = model.gravity;
+    let mut mc = 0.0;
+    let mut hc = Vector3::zeros();
+    for i in (0..model.n).rev() {
+        let x = &data.xworld[i];
+        let ine = &model.inertias[i];
+        mc += ine.m;
+        hc += x.r * ine.h + x.p * ine.m;
+        let a = x.r * model.axes[i];
+        g_out[i] = -a.dot(&(hc - x.p * mc).cross(&g));
+    }
     Ok(())
 }
 

@@ -30,9 +30,9 @@ mod urdf;
 pub use urdf::UrdfOptions;
 
 pub use algorithms::{
-    coriolis_matrix, forward_dynamics, forward_kinematics, gravity, link_pose, link_poses,
-    mass_matrix, point_jacobian, regressor, regressor_transpose_mul, rnea, slotine_li,
-    slotine_li_and_transpose_mul,
+    coriolis_matrix, coriolis_matrix_by_columns, forward_dynamics, forward_kinematics, gravity,
+    link_pose, link_poses, mass_matrix, point_jacobian, regressor, regressor_transpose_mul, rnea,
+    slotine_li, slotine_li_and_transpose_mul,
 };
 pub use inertial::{is_physically_consistent, pseudo_inertia, Inertial};
 pub use spatial::{RigidInertia, Sv, Transform};
@@ -181,6 +181,8 @@ pub struct Data {
     pub(crate) mass: Vec<f64>,
     pub(crate) chol: Vec<f64>,
     pub(crate) tmp: Vec<f64>,
+    /// Per-body terms of the O(n²) Coriolis algorithm.
+    pub(crate) cor: Vec<spatial::CoriolisBody>,
 }
 
 impl Data {
@@ -199,6 +201,7 @@ impl Data {
             mass: vec![0.0; n * n],
             chol: vec![0.0; n * n],
             tmp: vec![0.0; n],
+            cor: vec![spatial::CoriolisBody::default(); n],
         }
     }
 }

@@ -221,6 +221,78 @@ impl RigidInertia {
     }
 }
 
+/// One body's terms of the O(n²) Coriolis algorithm ([`super::coriolis_matrix`]), in base
+/// coordinates: the joint's motion axis `j` and its rate `dj = v_{parent}×j`, the body's
+/// (then composite) inertia `iw`, and the (composite) 6×6 operator
+/// `A = ½(v×*I − I v× + (I v)×̄*)` as its three non-zero 3×3 blocks (`A₂₂ = 0`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CoriolisBody {
+    pub j: Sv,
+    pub dj: Sv,
+    pub iw: RigidInertia,
+    pub a11: Matrix3<f64>,
+    pub a12: Matrix3<f64>,
+    pub a21: Matrix3<f64>,
+}
+
+impl Default for CoriolisBody {
+    fn default() -> Self {
+        CoriolisBody {
+            j: Sv::ZERO,
+            dj: Sv::ZERO,
+            iw: RigidInertia::ZERO,
+            a11: Matrix3::zeros(),
+            a12: Matrix3::zeros(),
+            a21: Matrix3::zeros(),
+        }
+    }
+}
+
+impl CoriolisBody {
+    /// Sets `A` for inertia `i` (`[io, S(h); S(h)ᵀ, m]`) moving at `v = [ω; u]`:
+    /// with `D = v×*I − I v×`, `D₁₁ = [S(ω), io] − S(u)S(h) − S(h)S(u)`,
+    /// `D₁₂ = −D₂₁ = S(ω×h) + m S(u)`, `D₂₂ = 0`, and `x ×* (I v) = −[S(hₐ) S(hₗ); S(hₗ) 0]·x`
+    /// for `I v = [hₐ; hₗ]`: `A = ½(D + that)`.
+    #[inline]
+    pub fn set_body(&mut self, i: &RigidInertia, v: &Sv) {
+        let sw = skew(&v.a);
+        let su = skew(&v.l);
+        let sh = skew(&i.h);
+        let hv = i.mul(v);
+        let sha = skew(&hv.a);
+        let shl = skew(&hv.l);
+        let d11 = sw * i.io - i.io * sw - su * sh - sh * su;
+        let d12 = skew(&v.a.cross(&i.h)) + su * i.m;
+        self.a11 = (d11 - sha) * 0.5;
+        self.a12 = (d12 - shl) * 0.5;
+        self.a21 = (-d12 - shl) * 0.5;
+    }
+
+    /// Adds a child's composite terms (`A` and the inertia) to this body's.
+    #[inline]
+    pub fn accumulate(&mut self, child: &CoriolisBody) {
+        self.a11 += child.a11;
+        self.a12 += child.a12;
+        self.a21 += child.a21;
+        self.iw = self.iw.add(&child.iw);
+    }
+
+    /// `A·x` for a motion vector x.
+    #[inline]
+    pub fn apply(&self, x: &Sv) -> Sv {
+        Sv::new(self.a11 * x.a + self.a12 * x.l, self.a21 * x.a)
+    }
+
+    /// `Aᵀ·y`.
+    #[inline]
+    pub fn apply_transpose(&self, y: &Sv) -> Sv {
+        Sv::new(
+            self.a11.tr_mul(&y.a) + self.a21.tr_mul(&y.l),
+            self.a12.tr_mul(&y.a),
+        )
+    }
+}
+
 /// The 6×10 matrix `A(u)` with `I·u = A(u)·π` for the parameter order of
 /// [`RigidInertia::to_params`].
 #[inline]

@@ -763,3 +763,22 @@ fn urdf_loader_rejects_non_finite_numbers_whatever_the_options() {
         }
     }
 }
+
+#[test]
+fn coriolis_two_pass_equals_the_column_by_column_reference() {
+    let mut rng = Rng(77);
+    for model in models_with_random_params(&mut rng) {
+        let n = model.dof();
+        let mut data = Data::new(&model);
+        for _ in 0..10 {
+            let (q, dq) = (rng.vec(n, 3.0), rng.vec(n, 2.0));
+            let (mut a, mut b) = (vec![0.0f64; n * n], vec![0.0f64; n * n]);
+            coriolis_matrix(&model, &mut data, &q, &dq, &mut a).unwrap();
+            super::coriolis_matrix_by_columns(&model, &mut data, &q, &dq, &mut b).unwrap();
+            let scale = 1.0 + b.iter().fold(0.0f64, |m, v: &f64| m.max(v.abs()));
+            for (x, y) in a.iter().zip(&b) {
+                assert!((x - y).abs() <= 1e-12 * scale, "{x} vs {y} (n = {n})");
+            }
+        }
+    }
+}
