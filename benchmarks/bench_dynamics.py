@@ -6,8 +6,8 @@
 For each call (inverse dynamics / ``rnea``, mass matrix / ``crba``, Coriolis matrix /
 ``computeCoriolisMatrix``, gravity / ``computeGeneralizedGravity``, joint-torque regressor /
 ``computeJointTorqueRegressor``, forward dynamics / ``aba``) the two libraries are timed
-interleaved (round-robin, median of the rounds), on the same random state, after checking that
-their results agree. Pinocchio is an optional benchmark dependency (``pip install pin``).
+interleaved (round-robin; the best of the rounds, as timeit advises), on the same random
+state, after checking that their results agree. Pinocchio is an optional benchmark dependency (``pip install pin``).
 Prints a Markdown table: ns per call and the ratio uvs / Pinocchio (< 1: uvs faster).
 """
 
@@ -16,7 +16,6 @@ from __future__ import annotations
 import argparse
 import os
 import platform
-import statistics
 import tempfile
 import timeit
 
@@ -119,7 +118,7 @@ def bench(label, robot, model, rounds, number, rng):
         for _ in range(rounds):
             tu.append(timeit.timeit(f_uvs, number=number) / number)
             tp.append(timeit.timeit(f_pin, number=number) / number)
-        mu, mp = statistics.median(tu), statistics.median(tp)
+        mu, mp = min(tu), min(tp)
         rows.append((label, name, mu * 1e9, mp * 1e9, mu / mp, err))
     return rows
 
@@ -157,7 +156,7 @@ def main() -> None:
     load = os.getloadavg()[0]
     print(
         f"uvs {uvs.__version__}, Pinocchio {pin.__version__}, {platform.processor() or 'cpu'}, "
-        f"{os.cpu_count()} cores, load {load:.2f}; median of {rounds} rounds of {number} calls"
+        f"{os.cpu_count()} cores, load {load:.2f}; best of {rounds} rounds of {number} calls"
     )
     print()
     print("| arm | call (uvs / Pinocchio) | uvs (ns) | Pinocchio (ns) | ratio | max rel. diff |")

@@ -1,7 +1,7 @@
 //! `uvs._core` bindings of `uvs_core::dynamics`: the class `RobotModel` (a Model plus its Data
 //! workspace) and the inertial-parameter helpers. Conversion and validation only.
 
-use numpy::{PyArray1, PyArray2, PyArrayMethods, PyUntypedArrayMethods};
+use numpy::{PyArray, PyArray1, PyArray2, PyArrayMethods, PyUntypedArrayMethods};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use uvs_core::dynamics::{self, Data, Inertial, Model, UrdfOptions};
@@ -97,37 +97,49 @@ impl RobotModel {
 }
 
 /// Reads a finite vector of exactly `dst.len()` numbers into `dst`: a contiguous float64 NumPy
-/// array is copied straight from its buffer (no intermediate array, no allocation); anything
-/// else goes through [`dvector`] and its checks and messages.
+/// array is copied straight from its data (no intermediate array); anything else goes through
+/// [`dvector`] and its checks and messages.
 fn read_joint_vector(name: &str, obj: &Bound<'_, PyAny>, dst: &mut [f64]) -> PyResult<()> {
     let n = dst.len();
-    if let Ok(a) = obj.cast::<PyArray1<f64>>() {
-        if let Ok(r) = a.try_readonly() {
-            if let Ok(src) = r.as_slice() {
-                if src.len() != n {
-                    return Err(PyValueError::new_err(format!(
-                        "{name}: expected length {n}, got {}",
-                        src.len()
-                    )));
-                }
-                if src.iter().any(|v| !v.is_finite()) {
-                    return Err(PyValueError::new_err(format!(
-                        "{name}: contains a non-finite value"
-                    )));
-                }
-                dst.copy_from_slice(src);
-                return Ok(());
-            }
-        }
-    }
-    let v = dvector(name, obj)?;
+    let fast = obj.cast::<PyArray1<f64>>().ok().and_then(|a| a.to_vec().ok());
+    let v = match fast {
+        Some(v) => v,
+        None => dvector(name, obj)?,
+    };
     if v.len() != n {
         return Err(PyValueError::new_err(format!(
             "{name}: expected length {n}, got {}",
             v.len()
         )));
     }
+    if v.iter().any(|x| !x.is_finite()) {
+        return Err(PyValueError::new_err(format!(
+            "{name}: contains a non-finite value"
+        )));
+    }
     dst.copy_from_slice(&v);
+    Ok(())
+}
+
+/// Writes `values` into `out`, a writeable C-contiguous float64 array of shape `want`.
+fn write_out<D: numpy::ndarray::Dimension>(
+    out: &Bound<'_, PyArray<f64, D>>,
+    values: &[f64],
+    want: &[usize],
+) -> PyResult<()> {
+    if out.shape() != want {
+        return Err(PyValueError::new_err(format!(
+            "out: expected shape {want:?}, got {:?}",
+            out.shape()
+        )));
+    }
+    let mut rw = out
+        .try_readwrite()
+        .map_err(|_| PyValueError::new_err("out: the array is not writeable (or in use)"))?;
+    let dst = rw
+        .as_slice_mut()
+        .map_err(|_| PyValueError::new_err("out: the array must be C-contiguous"))?;
+    dst.copy_from_slice(values);
     Ok(())
 }
 
@@ -144,7 +156,7 @@ fn vector_out<'py>(
             let a = o.cast::<PyArray1<f64>>().map_err(|_| {
                 PyValueError::new_err("out: expected a float64 array of 1 dimension")
             })?;
-            write_out(a.try_readwrite(), values, &[values.len()], a.shape())?;
+            write_out(a, values, &[values.len()])?;
             Ok(a.clone())
         }
     }
@@ -158,35 +170,20 @@ fn matrix_out<'py>(
     cols: usize,
     values: &[f64],
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
-    let a = match out {
-        None => PyArray2::<f64>::zeros(py, [rows, cols], false),
-        Some(o) => o
-            .cast::<PyArray2<f64>>()
-            .map_err(|_| PyValueError::new_err("out: expected a float64 array of 2 dimensions"))?
-            .clone(),
-    };
-    write_out(a.try_readwrite(), values, &[rows, cols], a.shape())?;
-    Ok(a)
-}
-
-fn write_out<D: numpy::ndarray::Dimension>(
-    rw: Result<numpy::PyReadwriteArray<'_, f64, D>, numpy::BorrowError>,
-    values: &[f64],
-    want: &[usize],
-    shape: &[usize],
-) -> PyResult<()> {
-    if shape != want {
-        return Err(PyValueError::new_err(format!(
-            "out: expected shape {want:?}, got {shape:?}"
-        )));
+    match out {
+        None => {
+            let view = numpy::ndarray::ArrayView2::from_shape((rows, cols), values)
+                .map_err(|e| PyValueError::new_err(format!("result shape: {e}")))?;
+            Ok(PyArray2::from_array(py, &view))
+        }
+        Some(o) => {
+            let a = o.cast::<PyArray2<f64>>().map_err(|_| {
+                PyValueError::new_err("out: expected a float64 array of 2 dimensions")
+            })?;
+            write_out(a, values, &[rows, cols])?;
+            Ok(a.clone())
+        }
     }
-    let mut rw =
-        rw.map_err(|_| PyValueError::new_err("out: the array is not writeable (or borrowed)"))?;
-    let dst = rw
-        .as_slice_mut()
-        .map_err(|_| PyValueError::new_err("out: the array must be C-contiguous"))?;
-    dst.copy_from_slice(values);
-    Ok(())
 }
 
 #[pymethods]

@@ -312,26 +312,37 @@ pub fn mass_matrix(model: &Model, data: &mut Data, q: &[f64], m_out: &mut [f64])
     Ok(())
 }
 
-/// CRBA on the kinematics already in `data`, into `data.mass`.
+/// CRBA on the kinematics already in `data`, into `data.mass`, in base coordinates: with `J_k`
+/// the base-frame motion axis of joint k and `I^c_m` the composite inertia of body m and its
+/// descendants (base frame), `M_lm = J_lᵀ I^c_m J_m` for `l ≤ m` (one backward pass of
+/// inertia sums and n(n+1)/2 six-dimensional dot products).
 fn crba(model: &Model, data: &mut Data) {
     let n = model.n;
-    data.ic.copy_from_slice(&model.inertias);
-    for i in (1..n).rev() {
-        let up = data.ic[i].to_parent(&data.xrel[i]);
-        data.ic[i - 1] = data.ic[i - 1].add(&up);
-    }
+    world_axes(model, data);
     for i in 0..n {
-        let si = motion_subspace(model, i);
-        let mut f = data.ic[i].mul(&si);
-        data.mass[i * n + i] = si.dot(&f);
-        let mut j = i;
-        while j > 0 {
-            f = data.xrel[j].force_to_parent(&f);
-            j -= 1;
-            let v = motion_subspace(model, j).dot(&f);
-            data.mass[i * n + j] = v;
-            data.mass[j * n + i] = v;
+        data.cor[i].iw = model.inertias[i].to_parent(&data.xworld[i]);
+    }
+    for i in (1..n).rev() {
+        let child = data.cor[i].iw;
+        data.cor[i - 1].iw = data.cor[i - 1].iw.add(&child);
+    }
+    for m in 0..n {
+        let f = data.cor[m].iw.mul(&data.cor[m].j);
+        for l in 0..=m {
+            let v = data.cor[l].j.dot(&f);
+            data.mass[l * n + m] = v;
+            data.mass[m * n + l] = v;
         }
+    }
+}
+
+/// The base-frame motion axis `J_k = [a; p × a]` of every joint (into `data.cor[k].j`), from the
+/// poses in `data.xworld`.
+fn world_axes(model: &Model, data: &mut Data) {
+    for i in 0..model.n {
+        let x = &data.xworld[i];
+        let a = x.r * model.axes[i];
+        data.cor[i].j = Sv::new(a, x.p.cross(&a));
     }
 }
 
@@ -359,15 +370,14 @@ pub fn coriolis_matrix(
     check_vec("dq", dq, n)?;
     check_out("c_out", c_out, n * n)?;
     kinematics(model, data, q);
+    world_axes(model, data);
     let mut v_prev = Sv::ZERO;
     for i in 0..n {
         let x = &data.xworld[i];
-        let a = x.r * model.axes[i];
-        let j = Sv::new(a, x.p.cross(&a));
+        let j = data.cor[i].j;
         let v = v_prev.add(&j.scale(dq[i]));
         let iw = model.inertias[i].to_parent(x);
         let b = &mut data.cor[i];
-        b.j = j;
         b.dj = v_prev.cross_motion(&j);
         b.set_body(&iw, &v);
         b.iw = iw;
@@ -493,25 +503,27 @@ pub fn regressor(
     let cols = 10 * n;
     check_out("y_out", y_out, n * cols)?;
     reference_pass(model, data, q, dq, dq_r, ddq_r)?;
+    world_axes(model, data);
     y_out.fill(0.0);
+    // Block (j, i), j ≤ i: J_jᵀ (body i's regressor K_i in base coordinates).
     for i in 0..n {
         let mut k = body_regressor(&data.v[i], &data.vr[i], &data.ar[i]);
-        let mut j = i;
-        loop {
-            let a = model.axes[j];
+        let x = &data.xworld[i];
+        for c in 0..10 {
+            let fc = x.force_to_parent(&column(&k, c));
+            set_column(&mut k, c, &fc);
+        }
+        for j in 0..=i {
+            let jj = data.cor[j].j;
             let row = &mut y_out[j * cols + 10 * i..j * cols + 10 * i + 10];
             for (c, r) in row.iter_mut().enumerate() {
-                *r = a.x * k[(0, c)] + a.y * k[(1, c)] + a.z * k[(2, c)];
+                *r = jj.a.x * k[(0, c)]
+                    + jj.a.y * k[(1, c)]
+                    + jj.a.z * k[(2, c)]
+                    + jj.l.x * k[(3, c)]
+                    + jj.l.y * k[(4, c)]
+                    + jj.l.z * k[(5, c)];
             }
-            if j == 0 {
-                break;
-            }
-            let x = &data.xrel[j];
-            for c in 0..10 {
-                let fc = x.force_to_parent(&column(&k, c));
-                set_column(&mut k, c, &fc);
-            }
-            j -= 1;
         }
     }
     Ok(())
