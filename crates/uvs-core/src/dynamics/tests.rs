@@ -161,8 +161,69 @@ fn potential(model: &Model, data: &mut Data, q: &[f64]) -> f64 {
         .sum()
 }
 
+/// A 4-joint chain whose joint axes are not aligned with any frame axis (every component of
+/// every axis non-zero), with rotated joint frames and offset centres of mass: exercises the
+/// terms that an axis-aligned arm multiplies by zero.
+const OBLIQUE: &str = r#"<robot name="oblique">
+  <link name="base"/>
+  <link name="a"><inertial><origin xyz="0.03 -0.02 0.05"/><mass value="1.2"/>
+    <inertia ixx="0.02" ixy="0.001" ixz="-0.002" iyy="0.025" iyz="0.0015" izz="0.018"/></inertial></link>
+  <link name="b"><inertial><origin xyz="-0.01 0.04 0.12"/><mass value="0.9"/>
+    <inertia ixx="0.015" ixy="-0.001" ixz="0.001" iyy="0.012" iyz="-0.002" izz="0.01"/></inertial></link>
+  <link name="c"><inertial><origin xyz="0.02 0.01 0.08"/><mass value="0.7"/>
+    <inertia ixx="0.008" ixy="0.0005" ixz="0.0007" iyy="0.009" iyz="0.0004" izz="0.006"/></inertial></link>
+  <link name="d"><inertial><origin xyz="0.0 -0.03 0.04"/><mass value="0.4"/>
+    <inertia ixx="0.004" ixy="0.0002" ixz="-0.0003" iyy="0.005" iyz="0.0001" izz="0.003"/></inertial></link>
+  <joint name="j1" type="revolute"><parent link="base"/><child link="a"/>
+    <origin xyz="0.05 0.02 0.1" rpy="0.2 -0.1 0.3"/><axis xyz="0.6 0.48 0.64"/>
+    <limit lower="-3" upper="3" effort="50" velocity="2"/></joint>
+  <joint name="j2" type="revolute"><parent link="a"/><child link="b"/>
+    <origin xyz="0.0 0.1 0.2" rpy="-0.4 0.3 0.1"/><axis xyz="-0.3 0.8 0.52"/>
+    <limit lower="-3" upper="3" effort="50" velocity="2"/></joint>
+  <joint name="j3" type="revolute"><parent link="b"/><child link="c"/>
+    <origin xyz="0.1 -0.05 0.25" rpy="0.5 0.2 -0.6"/><axis xyz="0.7 -0.5 0.51"/>
+    <limit lower="-3" upper="3" effort="30" velocity="2"/></joint>
+  <joint name="j4" type="continuous"><parent link="c"/><child link="d"/>
+    <origin xyz="-0.02 0.03 0.15" rpy="-0.2 0.6 0.4"/><axis xyz="0.36 0.48 -0.8"/>
+    <limit effort="10" velocity="3"/></joint>
+</robot>"#;
+
+fn oblique() -> Model {
+    Model::from_urdf_str(OBLIQUE, "base", "d", None, &[]).unwrap()
+}
+
+#[test]
+fn the_oblique_test_arm_has_no_axis_aligned_joint() {
+    let m = oblique();
+    assert_eq!(m.dof(), 4);
+    // every joint axis has all three components well away from zero (in its joint frame)
+    for (i, a) in m.axes.iter().enumerate() {
+        assert!(a.iter().all(|c| c.abs() > 0.2), "axis {i} in its frame: {a:?}");
+    }
+}
+
+#[test]
+fn a_workspace_of_another_model_is_refused() {
+    let (a, b) = (gen3(), oblique());
+    let mut data_b = Data::new(&b);
+    let q = vec![0.0; a.dof()];
+    let mut out = vec![0.0; a.dof() * a.dof()];
+    let mut g = vec![0.0; a.dof()];
+    assert!(mass_matrix(&a, &mut data_b, &q, &mut out).is_err());
+    assert!(coriolis_matrix(&a, &mut data_b, &q, &q, &mut out).is_err());
+    assert!(gravity(&a, &mut data_b, &q, &mut g).is_err());
+    assert!(rnea(&a, &mut data_b, &q, &q, &q, &mut g).is_err());
+}
+
 fn models_with_random_params(rng: &mut Rng) -> Vec<Model> {
-    let mut out = vec![gen3(), gen3_reduced(GEN3), gen3_reduced(GEN3_SEED)];
+    let mut out = vec![
+        gen3(),
+        gen3_reduced(GEN3),
+        gen3_reduced(GEN3_SEED),
+        oblique(),
+    ];
+    let p = rng.params(4);
+    out.push(oblique().with_parameters(&p).unwrap());
     for base in [gen3(), gen3_reduced(GEN3)] {
         let p = rng.params(base.dof());
         out.push(base.with_parameters(&p).unwrap());
