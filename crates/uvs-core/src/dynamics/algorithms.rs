@@ -312,34 +312,103 @@ pub fn mass_matrix(model: &Model, data: &mut Data, q: &[f64], m_out: &mut [f64])
     Ok(())
 }
 
-/// CRBA on the kinematics already in `data`, into `data.mass`.
+/// CRBA on the kinematics already in `data`, into `data.mass`, in base coordinates: with `J_k`
+/// the base-frame motion axis of joint k and `I^c_m` the composite inertia of body m and its
+/// descendants (base frame), `M_lm = J_lᵀ I^c_m J_m` for `l ≤ m` (one backward pass of
+/// inertia sums and n(n+1)/2 six-dimensional dot products).
 fn crba(model: &Model, data: &mut Data) {
     let n = model.n;
-    data.ic.copy_from_slice(&model.inertias);
-    for i in (1..n).rev() {
-        let up = data.ic[i].to_parent(&data.xrel[i]);
-        data.ic[i - 1] = data.ic[i - 1].add(&up);
-    }
+    world_axes(model, data);
     for i in 0..n {
-        let si = motion_subspace(model, i);
-        let mut f = data.ic[i].mul(&si);
-        data.mass[i * n + i] = si.dot(&f);
-        let mut j = i;
-        while j > 0 {
-            f = data.xrel[j].force_to_parent(&f);
-            j -= 1;
-            let v = motion_subspace(model, j).dot(&f);
-            data.mass[i * n + j] = v;
-            data.mass[j * n + i] = v;
+        data.cor[i].iw = model.inertias[i].to_parent(&data.xworld[i]);
+    }
+    for i in (1..n).rev() {
+        let child = data.cor[i].iw;
+        data.cor[i - 1].iw = data.cor[i - 1].iw.add(&child);
+    }
+    for m in 0..n {
+        let f = data.cor[m].iw.mul(&data.cor[m].j);
+        for l in 0..=m {
+            let v = data.cor[l].j.dot(&f);
+            data.mass[l * n + m] = v;
+            data.mass[m * n + l] = v;
         }
+    }
+}
+
+/// The base-frame motion axis `J_k = [a; p × a]` of every joint (into `data.cor[k].j`), from the
+/// poses in `data.xworld`.
+fn world_axes(model: &Model, data: &mut Data) {
+    for i in 0..model.n {
+        let x = &data.xworld[i];
+        let a = x.r * model.axes[i];
+        data.cor[i].j = Sv::new(a, x.p.cross(&a));
     }
 }
 
 /// The Christoffel-consistent Coriolis matrix C(q, q̇) (n×n row-major):
 /// `C_ij = Σ_k Γ_ijk q̇_k` with `Γ_ijk = ½(∂M_ij/∂q_k + ∂M_ik/∂q_j − ∂M_jk/∂q_i)`, so that
-/// `Ṁ − 2C` is skew-symmetric and `C(q, x)·y = C(q, y)·x`. Column k is the Slotine–Li torque
-/// with `q̇_r = e_k`, `q̈_r = 0` and no gravity.
+/// `Ṁ − 2C` is skew-symmetric and `C(q, x)·y = C(q, y)·x`: the C of the Slotine–Li torque
+/// ([`slotine_li`] with `q̈_r = 0`, no gravity, is `C·q̇_r`).
+///
+/// Computed in O(n²) by one forward and one backward pass in base coordinates
+/// ([`coriolis_matrix_by_columns`] is the n-pass reference it is tested against). With `J_k` the
+/// base-frame motion axis of joint k, `v_k` the spatial velocity of body k, `J̇_k = v_{k−1}×J_k`,
+/// and per body `A_i = ½(v_i×*I_i − I_i v_i× + (I_i v_i)×̄*)` (the Slotine–Li body term `B_i`
+/// minus `I_i v_i×`), the composite sums `A^c_m`, `I^c_m` over the subtree of body m give
+/// `C_lk = J_lᵀ (A^c_m J_k + I^c_m J̇_k)`, `m = max(l, k)` (docs/theory.md, "Coriolis matrix").
 pub fn coriolis_matrix(
+    model: &Model,
+    data: &mut Data,
+    q: &[f64],
+    dq: &[f64],
+    c_out: &mut [f64],
+) -> Result<()> {
+    check_data(model, data)?;
+    let n = model.n;
+    check_vec("q", q, n)?;
+    check_vec("dq", dq, n)?;
+    check_out("c_out", c_out, n * n)?;
+    kinematics(model, data, q);
+    world_axes(model, data);
+    let mut v_prev = Sv::ZERO;
+    for i in 0..n {
+        let x = &data.xworld[i];
+        let j = data.cor[i].j;
+        let v = v_prev.add(&j.scale(dq[i]));
+        let iw = model.inertias[i].to_parent(x);
+        let b = &mut data.cor[i];
+        b.dj = v_prev.cross_motion(&j);
+        b.set_body(&iw, &v);
+        b.iw = iw;
+        v_prev = v;
+    }
+    for i in (1..n).rev() {
+        let (lo, hi) = data.cor.split_at_mut(i);
+        lo[i - 1].accumulate(&hi[0]);
+    }
+    for m in 0..n {
+        let b = &data.cor[m];
+        // Column m above the diagonal (l <= m): J_l · (A^c_m J_m + I^c_m J̇_m).
+        let f = b.apply(&b.j).add(&b.iw.mul(&b.dj));
+        for l in 0..=m {
+            c_out[l * n + m] = data.cor[l].j.dot(&f);
+        }
+        // Row m left of the diagonal (k < m): (A^c_mᵀ J_m)·J_k + (I^c_m J_m)·J̇_k.
+        let g = b.apply_transpose(&b.j);
+        let h = b.iw.mul(&b.j);
+        for k in 0..m {
+            let ck = &data.cor[k];
+            c_out[m * n + k] = g.dot(&ck.j) + h.dot(&ck.dj);
+        }
+    }
+    Ok(())
+}
+
+/// [`coriolis_matrix`] column by column: column k is the Slotine–Li torque with `q̇_r = e_k`,
+/// `q̈_r = 0` and no gravity (n recursive passes). The reference the O(n²) algorithm is tested
+/// against.
+pub fn coriolis_matrix_by_columns(
     model: &Model,
     data: &mut Data,
     q: &[f64],
@@ -399,8 +468,21 @@ pub fn gravity(model: &Model, data: &mut Data, q: &[f64], g_out: &mut [f64]) -> 
     check_vec("q", q, model.n)?;
     check_out("g_out", g_out, model.n)?;
     kinematics(model, data, q);
-    forward_pass(model, data, Src::Zero, Src::Zero, Src::Zero, true);
-    backward_pass(model, data, None, g_out);
+    // One backward pass over composite masses and first moments in base coordinates:
+    // τ_i = −a_i · ((h^c_i − m^c_i p_i) × g), with a_i, p_i the joint's axis and origin, m^c_i
+    // and h^c_i = Σ m_j c_j the mass and first moment of the bodies it carries (∂V/∂q_i for
+    // V = −Σ m_j gᵀc_j; checked against RNEA and ∂V/∂q in the tests).
+    let g = model.gravity;
+    let mut mc = 0.0;
+    let mut hc = Vector3::zeros();
+    for i in (0..model.n).rev() {
+        let x = &data.xworld[i];
+        let ine = &model.inertias[i];
+        mc += ine.m;
+        hc += x.r * ine.h + x.p * ine.m;
+        let a = x.r * model.axes[i];
+        g_out[i] = -a.dot(&(hc - x.p * mc).cross(&g));
+    }
     Ok(())
 }
 
@@ -421,25 +503,27 @@ pub fn regressor(
     let cols = 10 * n;
     check_out("y_out", y_out, n * cols)?;
     reference_pass(model, data, q, dq, dq_r, ddq_r)?;
+    world_axes(model, data);
     y_out.fill(0.0);
+    // Block (j, i), j ≤ i: J_jᵀ (body i's regressor K_i in base coordinates).
     for i in 0..n {
         let mut k = body_regressor(&data.v[i], &data.vr[i], &data.ar[i]);
-        let mut j = i;
-        loop {
-            let a = model.axes[j];
+        let x = &data.xworld[i];
+        for c in 0..10 {
+            let fc = x.force_to_parent(&column(&k, c));
+            set_column(&mut k, c, &fc);
+        }
+        for j in 0..=i {
+            let jj = data.cor[j].j;
             let row = &mut y_out[j * cols + 10 * i..j * cols + 10 * i + 10];
             for (c, r) in row.iter_mut().enumerate() {
-                *r = a.x * k[(0, c)] + a.y * k[(1, c)] + a.z * k[(2, c)];
+                *r = jj.a.x * k[(0, c)]
+                    + jj.a.y * k[(1, c)]
+                    + jj.a.z * k[(2, c)]
+                    + jj.l.x * k[(3, c)]
+                    + jj.l.y * k[(4, c)]
+                    + jj.l.z * k[(5, c)];
             }
-            if j == 0 {
-                break;
-            }
-            let x = &data.xrel[j];
-            for c in 0..10 {
-                let fc = x.force_to_parent(&column(&k, c));
-                set_column(&mut k, c, &fc);
-            }
-            j -= 1;
         }
     }
     Ok(())
