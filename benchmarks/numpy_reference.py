@@ -587,12 +587,29 @@ def synthetic_inputs(scenario: dict, steps: int, frame_every: int = 17) -> list[
     return out
 
 
+#: The printed law's absolute gains (leite-translation before the robust law became the default).
+PRINTED_GAINS = {
+    "gamma_perp": 0.1,
+    "gamma_z": 2e-9,
+    "pinv_eps": 1.0,
+    "pinv_lambda_max": 0.5,
+    "pitch_d": 0.0,
+}
+
+
 def leite_pair(scenario: dict, urdf_text: str, rust_factory, params_scale: float = 1.2):
     """A Rust controller built by ``rust_factory(scenario)`` and a :class:`NumpyLeite` with the
     same initial estimates: the scenario is pinned to explicit initial dynamics
     (``params_scale`` × the URDF's composite parameters) and an explicit trajectory centre and
     area, the camera estimates are read from the Rust controller before its first step."""
     s = dict(scenario)
+    # The NumPy reference is Table 1 as printed: pin the Rust law to it (the robust form is the
+    # default since issue 10), with the printed law's absolute gains where the scenario has none.
+    c = dict(s["controller"])
+    c["law"] = "printed"
+    for k, v in PRINTED_GAINS.items():
+        c.setdefault(k, v)
+    s["controller"] = c
     chain = load_chain(urdf_text)
     est = dict(s["estimates"])
     est["dynamics"] = list(chain.params * params_scale)

@@ -56,13 +56,6 @@ fn printed_leite() -> (Scenario, String) {
     (s, urdf)
 }
 
-fn run_printed_leite() -> RunOutput {
-    let (s, urdf) = printed_leite();
-    let out = run(&s, &urdf, None).unwrap();
-    eprintln!("leite-translation (printed): {:?}", out.metrics);
-    out
-}
-
 #[test]
 fn leite_translation_tracks_with_unknown_camera_and_dynamics() {
     let (s, _) = load("leite-translation");
@@ -77,6 +70,37 @@ fn leite_translation_tracks_with_unknown_camera_and_dynamics() {
     );
     assert!(m.torque_within_limits && m.max_abs_torque <= 39.0);
     assert_eq!(m.frames_not_visible, 0);
+}
+
+/// The robust Leite law (the default) on `leite-translation` for its whole 40 s: tracks, and
+/// its joint-limit task (R10) keeps every joint inside its URDF limits (the printed law drives
+/// joint_6 to −2.53 rad, past −2.23, from t = 24.7 s).
+#[test]
+fn leite_translation_stays_within_joint_limits() {
+    let out = run_named("leite-translation");
+    let m = &out.metrics;
+    assert!(m.rms_px_last < 0.5, "rms {}", m.rms_px_last);
+    assert!(m.torque_within_limits);
+    let q = out.channel("q").unwrap();
+    // URDF limits of joint_1 (continuous), joint_2, joint_4, joint_6.
+    let lim = [f64::INFINITY, 2.41, 2.66, 2.23];
+    for row in q.data.chunks(4) {
+        for (v, l) in row.iter().zip(lim) {
+            assert!(v.abs() < l, "joint at {v} (limit {l})");
+        }
+    }
+    // The printed law with the same scenario leaves the limits (what R10 fixes).
+    let (mut s, urdf) = printed_leite();
+    s.safety.joint_limit_shield = false;
+    let p = run(&s, &urdf, None).unwrap();
+    let q6_min = p
+        .channel("q")
+        .unwrap()
+        .data
+        .chunks(4)
+        .map(|r| r[3])
+        .fold(f64::INFINITY, f64::min);
+    assert!(q6_min < -2.23, "printed law: min q6 {q6_min}");
 }
 
 #[test]

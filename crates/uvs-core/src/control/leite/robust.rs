@@ -87,7 +87,7 @@ impl Default for RobustGains {
             pinv_lambda_rel: 0.05,
             dead_zone_px: 0.3,
             sigma_mod: 0.0,
-            param_ratio: 20.0,
+            param_ratio: 8.0,
             gate_rel: 1.0,
             gate_min_px: 15.0,
             gate_area_rel: 0.5,
@@ -97,7 +97,7 @@ impl Default for RobustGains {
             limit_gain: 2.0,
             limit_margin: 0.35,
             joint_limits: [[f64::NEG_INFINITY, f64::INFINITY]; 4],
-            u_max: 1.2,
+            u_max: 1.0,
             scale_id_s: 0.5,
         }
     }
