@@ -123,7 +123,7 @@ pub fn scale_from_motion(sum_mp: f64, sum_pp: f64, count: u32, min_rms: f64) -> 
     if count == 0 || !(sum_pp.is_finite() && sum_mp.is_finite()) {
         return None;
     }
-    if !(sum_pp > 0.0) || (sum_pp / count as f64).sqrt() < min_rms {
+    if sum_pp.is_nan() || sum_pp <= 0.0 || (sum_pp / count as f64).sqrt() < min_rms {
         return None;
     }
     let c = sum_mp / sum_pp;
@@ -368,7 +368,7 @@ pub fn blended_reference(
     elapsed: f64,
     t_blend: f64,
 ) -> FeatureReference {
-    if !(t_blend > 0.0) {
+    if t_blend.is_nan() || t_blend <= 0.0 {
         return *r;
     }
     let k = (-(elapsed.max(0.0)) / t_blend).exp();
@@ -404,7 +404,7 @@ pub fn joint_limit_velocity(
     gain: f64,
 ) -> Vector4<f64> {
     let mut v = Vector4::zeros();
-    if !(margin > 0.0) {
+    if margin.is_nan() || margin <= 0.0 {
         return v;
     }
     for i in 0..4 {
@@ -421,7 +421,7 @@ pub fn joint_limit_velocity(
 /// R10: how deep the deepest joint is inside its limit margin, in `[0, 1]` (0 outside every
 /// margin, 1 at a limit): the weight `(1 − act)²` of the pitch task.
 pub fn limit_activation(theta: &Vector4<f64>, limits: &[[f64; 2]; 4], margin: f64) -> f64 {
-    if !(margin > 0.0) {
+    if margin.is_nan() || margin <= 0.0 {
         return 0.0;
     }
     let mut a: f64 = 0.0;
