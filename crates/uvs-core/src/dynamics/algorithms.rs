@@ -6,7 +6,10 @@
 
 use nalgebra::{SMatrix, Vector3};
 
-use super::spatial::{column, inertia_regressor, set_column, RigidInertia, Sv, Transform};
+use super::spatial::{
+    column, inertia_regressor, inertia_regressor_transpose_mul, set_column, RigidInertia, Sv,
+    Transform,
+};
 use super::{Data, Model};
 use crate::error::{check_finite, check_len};
 use crate::{Result, UvsError};
@@ -158,6 +161,20 @@ fn body_regressor(v: &Sv, vr: &Sv, ar: &Sv) -> SMatrix<f64, 6, 10> {
         set_column(&mut k, c, &kc);
     }
     k
+}
+
+/// `K(v, v_r, a_r)ᵀ·w` of [`body_regressor`] without forming K:
+/// `A(a_r + ½ v×v_r)ᵀ w − ½ (A(v_r)ᵀ (v×w) + A(v)ᵀ (v_r×w))`, using `(u×*)ᵀ = −u×`.
+#[inline]
+fn body_regressor_transpose_mul(v: &Sv, vr: &Sv, ar: &Sv, w: &Sv) -> [f64; 10] {
+    let a = ar.add(&v.cross_motion(vr).scale(0.5));
+    let mut out = inertia_regressor_transpose_mul(&a, w);
+    let p = inertia_regressor_transpose_mul(vr, &v.cross_motion(w));
+    let r = inertia_regressor_transpose_mul(v, &vr.cross_motion(w));
+    for k in 0..10 {
+        out[k] -= 0.5 * (p[k] + r[k]);
+    }
+    out
 }
 
 /// Backward pass: joint torques `τ_i = S_iᵀ f_i` with `f_{i−1} += X*ᵀ f_i`.
@@ -557,9 +574,8 @@ fn transpose_mul_tail(model: &Model, data: &Data, sigma: &[f64], out: &mut [f64]
         w = data.xrel[i]
             .motion_to_child(&w)
             .add(&motion_subspace(model, i).scale(sigma[i]));
-        let k = body_regressor(&data.v[i], &data.vr[i], &data.ar[i]);
-        let kt = k.transpose() * nalgebra::Vector6::new(w.a.x, w.a.y, w.a.z, w.l.x, w.l.y, w.l.z);
-        out[10 * i..10 * i + 10].copy_from_slice(kt.as_slice());
+        let kt = body_regressor_transpose_mul(&data.v[i], &data.vr[i], &data.ar[i], &w);
+        out[10 * i..10 * i + 10].copy_from_slice(&kt);
     }
 }
 

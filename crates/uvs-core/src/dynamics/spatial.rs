@@ -325,6 +325,27 @@ pub fn inertia_regressor(u: &Sv) -> SMatrix<f64, 6, 10> {
     a
 }
 
+/// `A(u)ᵀ·y` without forming `A(u)` ([`inertia_regressor`]): the gradient of `y·(I(π) u)` in π,
+/// `[y_l·v ; v×y_a − ω×y_l ; y_a ⊗ ω (symmetrised)]` for `u = [ω; v]`, `y = [y_a; y_l]`.
+#[inline]
+pub fn inertia_regressor_transpose_mul(u: &Sv, y: &Sv) -> [f64; 10] {
+    let (w, v) = (&u.a, &u.l);
+    let (ya, yl) = (&y.a, &y.l);
+    let h = v.cross(ya) - w.cross(yl);
+    [
+        yl.dot(v),
+        h.x,
+        h.y,
+        h.z,
+        ya.x * w.x,
+        ya.x * w.y + ya.y * w.x,
+        ya.x * w.z + ya.z * w.x,
+        ya.y * w.y,
+        ya.y * w.z + ya.z * w.y,
+        ya.z * w.z,
+    ]
+}
+
 /// Column `c` of a 6×N matrix as a spatial vector.
 #[inline]
 pub fn column<const N: usize>(m: &SMatrix<f64, 6, N>, c: usize) -> Sv {
@@ -368,6 +389,18 @@ mod tests {
             assert!((y[3 + k] - f.l[k]).abs() < 1e-14);
         }
         assert_eq!(i.to_params(), p);
+    }
+
+    #[test]
+    fn inertia_regressor_transpose_mul_is_the_transpose() {
+        let u = sv([0.3, -1.2, 0.7, 2.0, -0.4, 0.9]);
+        let y = sv([-0.5, 0.2, 1.1, 0.3, 0.8, -0.6]);
+        let want = inertia_regressor(&u).transpose()
+            * nalgebra::Vector6::new(y.a.x, y.a.y, y.a.z, y.l.x, y.l.y, y.l.z);
+        let got = inertia_regressor_transpose_mul(&u, &y);
+        for k in 0..10 {
+            assert!((got[k] - want[k]).abs() < 1e-14, "{k}: {got:?} vs {want:?}");
+        }
     }
 
     #[test]
