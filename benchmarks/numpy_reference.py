@@ -610,6 +610,10 @@ def leite_pair(scenario: dict, urdf_text: str, rust_factory, params_scale: float
     for k, v in PRINTED_GAINS.items():
         c.setdefault(k, v)
     s["controller"] = c
+    # Nor does it model the law-independent joint-limit shield of the safety layer.
+    safety = dict(s.get("safety") or {})
+    safety["joint_limit_shield"] = False
+    s["safety"] = safety
     chain = load_chain(urdf_text)
     est = dict(s["estimates"])
     est["dynamics"] = list(chain.params * params_scale)
