@@ -82,7 +82,7 @@ impl Default for RobustGains {
     fn default() -> Self {
         RobustGains {
             gamma_perp_rel: 2.0,
-            gamma_z_rel: 20.0,
+            gamma_z_rel: 2.0,
             pinv_eps_rel: 0.05,
             pinv_lambda_rel: 0.05,
             dead_zone_px: 0.3,
