@@ -155,6 +155,8 @@ fn builtin_metrics_match_the_pre_refactor_values() {
             0.26737021979547637,
             17.069100697051482,
         ),
+        // The robust law, the default since issue 10 (measured when it became the default).
+        ("leite-translation", 0.1762053236341818, 39.0),
         ("wang-liu-circle", 0.4094885578169324, 12.816800006549002),
         ("ibvs-baseline", 0.9592766823415316, 14.268574543865833),
     ] {
