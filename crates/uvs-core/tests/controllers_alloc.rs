@@ -250,7 +250,14 @@ fn error_paths_allocate_nothing() {
             );
             errs += usize::from(r.is_err() || kind == Kind::WangLiu4);
         });
-        assert_eq!(errs, 8, "{kind:?}: every bad input is an error");
+        // The robust Leite law (the default) drops an unusable detection (NaN or degenerate
+        // corners) and counts it instead of stopping: only the invalid calls are errors.
+        if kind == Kind::Leite {
+            assert_eq!(errs, 6, "{kind:?}: every invalid call is an error");
+            assert_eq!(ctl.last_telemetry().events.frames_invalid, 2, "{kind:?}");
+        } else {
+            assert_eq!(errs, 8, "{kind:?}: every bad input is an error");
+        }
         assert_eq!(n, 0, "{kind:?}: {n} allocations on the error paths");
         // The controller still works after the errors.
         assert!(step_ctl(&mut ctl, &rec[2], dt).is_ok());
