@@ -42,11 +42,15 @@ def test_version():
     assert r.returncode == 0 and r.stdout.strip() == f"uvs {uvs.__version__}"
 
 
+#: A success criterion every short run meets (the exit status is then 0).
+LAX = ["--set", "success.rms_px_max=1e9"]
+
+
 def test_results_on_stdout_progress_on_stderr_same_summary_for_both_plants(tmp_path):
-    rust = uvs_cli("run", "leite-translation", "--plant", "rust", "--duration", "1")
+    rust = uvs_cli("run", "leite-translation", "--plant", "rust", "--duration", "1", *LAX)
     assert rust.returncode == 0, rust.stderr
     assert rust.stderr == ""  # nothing but results
-    pyb = uvs_cli("run", "leite-translation", "--plant", "pybullet", "--duration", "0.05")
+    pyb = uvs_cli("run", "leite-translation", "--plant", "pybullet", "--duration", "0.05", *LAX)
     assert pyb.returncode == 0, pyb.stderr
     assert "real time" in pyb.stderr and "real time" not in pyb.stdout  # progress: stderr
     assert "pybullet build time" not in pyb.stdout  # pybullet's banner is diagnostics too
@@ -56,12 +60,35 @@ def test_results_on_stdout_progress_on_stderr_same_summary_for_both_plants(tmp_p
         rows = [ln.split(None, 2) for ln in lines[1:] if ln.startswith("  ")]
         assert [r[0] for r in rows[: len(SUMMARY_KEYS)]] == [k for k, _ in SUMMARY_KEYS], out
         assert [r[2] for r in rows[: len(SUMMARY_KEYS)]] == [lab for _, lab in SUMMARY_KEYS]
+        assert lines[-1].split() == ["success", "yes"], out
+
+
+def test_a_failed_run_exits_1_and_says_why(tmp_path):
+    # 0.5 s of wang-liu-circle does not bring the image error under 1e-6 px
+    strict = ["--set", "success.rms_px_max=1e-6"]
+    r = uvs_cli("run", "wang-liu-circle", "--plant", "rust", "--duration", "0.5", *strict)
+    assert r.returncode == 1, (r.stdout, r.stderr)
+    last = r.stdout.splitlines()[-1].split(None, 1)
+    assert last[0] == "success" and last[1].startswith("NO: rms_px_last "), r.stdout
+    assert ">= 1e-06 px" in last[1]
+    r = uvs_cli("run", "wang-liu-circle", "--plant", "rust", "--duration", "0.5", "--json", *strict)
+    assert r.returncode == 1
+    m = json.loads(r.stdout)
+    assert m["success"] is False and m["failure_reason"].startswith("rms_px_last")
+    assert r.stderr.strip() == f"uvs: run failed: {m['failure_reason']}"
+    # the same run, judged by a lax criterion, succeeds; usage errors stay 2
+    r = uvs_cli("run", "wang-liu-circle", "--plant", "rust", "--duration", "0.5", *LAX)
+    assert r.returncode == 0, r.stdout
+    assert uvs_cli("run", "wang-liu-circle", "--plant", "rust", "--duration", "-1").returncode == 2
 
 
 def test_json_output_is_the_metrics(tmp_path):
-    r = uvs_cli("run", "wang-liu-circle", "--plant", "rust", "--duration", "0.5", "--json")
+    r = uvs_cli("run", "wang-liu-circle", "--plant", "rust", "--duration", "0.5", "--json", *LAX)
     assert r.returncode == 0, r.stderr
     m = json.loads(r.stdout)
+    assert m["success"] is True and m["failure_reason"] == "" and m["aborted_at_s"] is None
+    assert m["joints_within_limits"] is True and m["min_joint_margin"] > 0
+    assert m["events.frames_accepted"] > 0 and m["frames_dropped"] == 0
     assert m["scenario"] == "wang-liu-circle" and m["plant"] == "rust" and m["steps"] == 500
     metrics = tmp_path / "m.json"
     r = uvs_cli(

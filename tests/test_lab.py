@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import importlib.util
 import json
+import re
 import subprocess
 import sys
 
@@ -253,7 +254,11 @@ def test_cli_demo(tmp_path):
         timeout=300,
         cwd=tmp_path,
     )
-    assert r.returncode == 0, r.stdout + r.stderr
+    # exit 0 when the run meets its [success] criterion, 1 (with the reason) when it does not
+    verdict = r.stdout.splitlines()[-1].split(None, 1)
+    assert verdict[0] == "success", r.stdout + r.stderr
+    assert r.returncode == (0 if verdict[1] == "yes" else 1), r.stdout + r.stderr
+    assert verdict[1] == "yes" or verdict[1].startswith("NO: ")
     assert any(p.suffix == ".rrd" and p.stat().st_size > 0 for p in tmp_path.iterdir())
 
 
@@ -311,7 +316,11 @@ class _Failing:
 def test_controller_failure_ends_the_run_and_keeps_the_recording(tmp_path):
     path = tmp_path / "failed.rrd"
     sc = uvs.scenarios.load("wang-liu-circle")
-    with pytest.raises(RuntimeError, match=r"failed at t = 0\.020 s.*behind the estimated"):
-        run_pybullet(sc, duration=1.0, save=path, progress=False, controller=_Failing())
+    # the run stops at the failing step and still gives its metrics (and the recording)
+    m = run_pybullet(sc, duration=1.0, save=path, progress=False, controller=_Failing())
+    assert m["aborted_at_s"] == pytest.approx(0.020) and m["steps"] == 20
+    assert m["success"] is False and m["rms_px_last"] is None
+    assert re.match(r"aborted at t = 0\.020 s: .*behind the estimated", m["failure_reason"])
+    assert "behind the estimated" in m["error"]
     _verify(path)
     assert any("controller error" in t[0] for t in _read(path)["/events"]["TextLog:text"])

@@ -313,7 +313,11 @@ def test_a_sweep_row_is_the_run_of_its_scenario(tmp_path):
         for k in ("rms_px_last", "max_px_last", "max_abs_torque", "frames", "steps"):
             assert row[k] == m[k], k
         assert row["status"] == "ok" and row["run_seed"] == sc["seed"]
-        assert row["success"] == (m["rms_px_last"] < 1.0 and m["torque_within_limits"])
+        # the run's own verdict, not the sweep's
+        assert row["success"] == m["success"]
+        assert row["failure_reason"] == m["failure_reason"]
+        causes = ", ".join(uvs.sweep.failure_causes(m["failure_reason"]))
+        assert row["cause"] == (None if m["success"] else causes)
 
 
 def test_runs_that_fail_are_rows_not_crashes(tmp_path):

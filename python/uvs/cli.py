@@ -15,6 +15,9 @@ uvs identify [LOG.parquet | --excite rust|pybullet] [--scenario NAME] [--out ID.
 
 Conventions: results (the summary, or with ``--json`` the metrics as JSON) go to stdout;
 progress, diagnostics and errors to stderr. Errors are one line, ``uvs: error: ...``, exit 2.
+``uvs run`` and ``uvs demo`` exit 0 when the run meets the scenario's ``[success]`` criterion and
+1 when it does not (the summary's last line says why: every failed criterion, or the error that
+stopped the run).
 Output paths are checked before a run starts. Ctrl-C stops a run: exit 130, no traceback (a
 PyBullet run stops within a step and still writes its partial metrics, logs and recording).
 ``--viewer`` and ``--serve`` need the PyBullet plant (a Rust-plant run is over before a viewer
@@ -40,6 +43,8 @@ DEMO_DURATION_S = scenarios.DEMO_DURATION_S
 
 #: Exit status after Ctrl-C (128 + SIGINT), the shell convention.
 EXIT_INTERRUPTED = 130
+#: Exit status of a run that finished but does not meet its scenario's success criterion.
+EXIT_FAILED = 1
 
 
 class _Interrupted(Exception):
@@ -107,9 +112,13 @@ SUMMARY_KEYS = (
     ("area_err_rel_last", "area error max, last 20 % (rel.)"),
     ("max_abs_torque", "max |tau| (N·m)"),
     ("torque_within_limits", "torque within limits"),
+    ("joints_within_limits", "joints within their position and velocity limits"),
+    ("min_joint_margin", "closest approach to a joint limit (rad)"),
     ("steps", "control periods run"),
+    ("aborted_at_s", "the run stopped on an error at (s)"),
     ("frames", "camera frames"),
     ("frames_lost", "frames without the marker"),
+    ("frames_dropped", "frames dropped by the camera"),
     ("wall_s", "wall time (s)"),
     ("realtime_factor", "real-time factor"),
 )
@@ -125,11 +134,25 @@ def _summary(metrics: dict) -> str:
     for k, label in SUMMARY_KEYS:  # key (as in --json / --metrics), value, meaning
         if k in metrics:
             lines.append(f"  {k:<22} {_fmt(metrics[k]):<10}  {label}")
+    events = {k[7:]: v for k, v in metrics.items() if k.startswith("events.") and v}
+    if events:
+        lines.append("  events                 " + ", ".join(f"{k} {v}" for k, v in events.items()))
     for key in ("metrics_path", "logs_path", "recording"):
         if metrics.get(key):
             extra = f"  (open it with: rerun {metrics[key]})" if key == "recording" else ""
             lines.append(f"  {key:<22} {metrics[key]}{extra}")
+    lines.append(f"  {'success':<22} {_verdict(metrics)}")
     return "\n".join(lines)
+
+
+def _verdict(metrics: dict) -> str:
+    if metrics.get("success"):
+        return "yes"
+    return f"NO: {metrics.get('failure_reason') or 'no verdict'}"
+
+
+def _exit_status(metrics: dict) -> int:
+    return 0 if metrics.get("success") else EXIT_FAILED
 
 
 def _json_safe(x):
@@ -256,6 +279,8 @@ def _run(sc: dict, args, *, plant: str) -> dict:
         _write_json(Path(args.metrics), metrics)
     if args.json:
         print(json.dumps(_json_safe(metrics), indent=2, sort_keys=True))
+        if not metrics.get("success"):
+            print(f"uvs: run failed: {metrics.get('failure_reason')}", file=sys.stderr)
     else:
         print(_summary(metrics))
     sys.stdout.flush()
@@ -308,8 +333,7 @@ def cmd_config_show(args) -> int:
 def cmd_run(args) -> int:
     sc = _scenario(args)
     _check_run_args(args, args.plant)
-    _run(sc, args, plant=args.plant)
-    return 0
+    return _exit_status(_run(sc, args, plant=args.plant))
 
 
 def cmd_demo(args) -> int:
@@ -319,8 +343,7 @@ def cmd_demo(args) -> int:
     if args.save is None and args.viewer is None and not args.serve:
         args.save = "uvs-demo.rrd"
     _check_run_args(args, "pybullet")
-    _run(sc, args, plant="pybullet")
-    return 0
+    return _exit_status(_run(sc, args, plant="pybullet"))
 
 
 def cmd_plot(args) -> int:

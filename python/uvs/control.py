@@ -79,6 +79,20 @@ class ScenarioController:
         """The closed-loop metrics of a run of ``steps`` periods (the Rust plant's own)."""
         return self._c.metrics_accumulator(steps)
 
+    def events(self) -> dict[str, int]:
+        """What the controller handled without stopping so far: {name: count}
+        (`uvs_core::control::servo::Events`)."""
+        return self._c.events()
+
+    def fault_injector(self):
+        """A fresh injector of the scenario's ``[[faults]]`` (`uvs._core.FaultInjector`)."""
+        return self._c.fault_injector()
+
+    @property
+    def native_controller(self):
+        """The `uvs._core.SimController` behind this object."""
+        return self._c
+
     @property
     def controller_kind(self) -> str:
         return self._c.kind

@@ -100,10 +100,13 @@ class IdealCameraStream:
 
         self.spec, self.world, self.marker = spec, world, marker
         self.camera = PinholeCamera(spec, renderer="tiny")
-        self._clock = _core.FrameClock(spec.rate_hz, spec.latency_s, spec.noise_px, int(seed))
+        self._clock = _core.FrameClock(
+            spec.rate_hz, spec.latency_s, spec.noise_px, int(seed), spec.drop_rate
+        )
         self._pending: list = []
         self.frames_captured = 0
         self.frames_lost = 0
+        self.frames_dropped = 0
         self.events: list[tuple[float, str]] = []
         self._visible: bool | None = None
         self.detector = None
@@ -115,14 +118,17 @@ class IdealCameraStream:
 
         t = self.world.t if t is None else float(t)
         if self._clock.due(t):
-            idx, t_deliver, noise = self._clock.expose(t)
-            px = self.camera.project(self.marker.corners_world(self.world))
-            ok = not self.hidden and bool(
-                np.all(self.camera.in_view(self.marker.corners_world(self.world)))
-            )
-            det = Detection.from_corners(self.marker.marker_id, px) if ok else None
-            self._pending.append((t_deliver, idx, t, det, noise))
+            idx, t_deliver, noise, dropped = self._clock.expose(t)
             self.frames_captured += 1
+            if dropped:
+                self.frames_dropped += 1
+            else:
+                px = self.camera.project(self.marker.corners_world(self.world))
+                ok = not self.hidden and bool(
+                    np.all(self.camera.in_view(self.marker.corners_world(self.world)))
+                )
+                det = Detection.from_corners(self.marker.marker_id, px) if ok else None
+                self._pending.append((t_deliver, idx, t, det, noise))
         out = []
         while self._pending and self._clock.deliverable(self._pending[0][0], t):
             out.append(self._deliver(*self._pending.pop(0)))
@@ -230,6 +236,11 @@ class LabRun:
             else uvs.ScenarioController(scenario)
         )
         self._metrics_source = ref
+        self._fault_source = ref
+        # the controller whose event counts the metrics report
+        self._events_source = (
+            controller if hasattr(controller, "native_controller") else ref
+        ).native_controller
         self.active = tuple(ref.joint_names)
         n = len(self.active)
         self.tau_limit = np.asarray(ref.tau_limit, np.float64)
@@ -349,10 +360,15 @@ class LabRun:
             dashboard.log_camera_frustum(self.spec, self.camera)
             dashboard.log_event(0.0, f"{self.name}: {kind} controller, PyBullet plant")
         wall0 = time.perf_counter()
+        # the scenario's [[faults]], applied where the Rust runner applies them
+        faults = self._fault_source.fault_injector()
+        ideal = isinstance(cam, IdealCameraStream)  # (rendered: the occluder hides the marker)
+        cam.hidden = faults.hidden(w.t)
         t0 = time.perf_counter()
         pending = cam.update()
         t_cam += time.perf_counter() - t0
         steps_done = 0
+        abort: str | None = None
         stop = self._stop = _StopOnSigint()  # Ctrl-C ends the loop at the next step
         for step in range(steps):
             if stop.requested:
@@ -366,8 +382,6 @@ class LabRun:
                         self._occluder, self._occluder_position() if want else self._parking
                     )
                     occluded = want
-                    if isinstance(cam, IdealCameraStream):
-                        cam.hidden = want
                     self._event(t, "occluder in" if want else "occluder out", dashboard)
             # the newest delivered frame (older ones in the same step are dropped, as a driver)
             frame = None
@@ -377,18 +391,24 @@ class LabRun:
                     frame = (f.t_capture, f.detection.corners + self.pp_shift)
                 else:
                     frame = None
+            frame = faults.frame(t, frame)
             q, dq = w.state()
+            if not (np.all(np.isfinite(q)) and np.all(np.isfinite(dq))):
+                abort = "plant state: not finite"
+                break
+            acc.record_joints(q, dq)
+            qm, dqm = faults.joints(t, q, dq)
             t0 = time.perf_counter()
             try:
-                tau = np.asarray(ctl.step(t, q, dq, frame), dtype=np.float64)
+                tau = np.asarray(ctl.step(t, qm, dqm, frame), dtype=np.float64)
             except (ValueError, RuntimeError) as exc:  # the law gave up (ControllerError)
                 self._event(t, f"controller error: {exc}", dashboard)
-                raise RuntimeError(
-                    f"{self.name}: the {kind} controller failed at t = {t:.3f} s: {exc}"
-                ) from exc
+                abort = f"the {kind} controller failed: {exc}"
+                break
             t_ctl += time.perf_counter() - t0
             if tau.shape != (n,) or not np.all(np.isfinite(tau)):
-                raise RuntimeError(f"controller returned a bad torque {tau!r} at t = {t}")
+                abort = f"controller returned a bad torque {tau!r}"
+                break
             is_log = step % self.log_every == 0
             if step >= last_from or is_log:
                 t0 = time.perf_counter()
@@ -439,6 +459,7 @@ class LabRun:
             steps_done = step + 1
             if step + 1 < steps:  # (no frame after the last step: nobody would use it)
                 t0 = time.perf_counter()
+                cam.hidden = (occluded and ideal) or faults.hidden(w.t)
                 pending = cam.update()
                 t_cam += time.perf_counter() - t0
             if progress and (step & 255) == 0:
@@ -450,6 +471,14 @@ class LabRun:
         interrupted = stop.close()
         if interrupted:
             self._event(w.t, "interrupted (Ctrl-C)", dashboard)
+            abort = "interrupted (Ctrl-C)"
+        aborted_at = None
+        if abort is not None:
+            aborted_at = w.t
+            acc.abort(steps_done, w.t, abort)
+            if not interrupted:
+                self._event(w.t, f"run aborted: {abort}", dashboard)
+        acc.set_events(self._events_source)
         if progress:
             _progress(self.name, w.t, self.duration, wall)
             sys.stderr.write("\n")
@@ -483,6 +512,14 @@ class LabRun:
             "frames": cam.frames_captured,
             "frames_delivered": frames_delivered,
             "frames_lost": cam.frames_lost,
+            "frames_dropped": cam.frames_dropped,
+            "joints_within_limits": core["joints_within_limits"],
+            "min_joint_margin": core["min_joint_margin"],
+            **{k: v for k, v in core.items() if k.startswith("events.")},
+            "success": core["success"],
+            "failure_reason": core["failure_reason"],
+            "aborted_at_s": aborted_at,
+            "error": core["error"],
             "marker_events": [[tc, text] for tc, text in cam.events],
             "wall_s": wall,
             "realtime_factor": steps_done * self.dt / wall if wall > 0 else math.inf,
@@ -753,9 +790,12 @@ def run_pybullet(
     Returns the metrics dict: ``rms_px_last``, ``max_px_last`` (image error of the true marker
     projection against the desired trajectory over the last 20 % of the run, px),
     ``area_err_rel_last`` (Leite), ``max_abs_torque``, ``torque_within_limits``, ``steps``,
-    ``frames``, ``frames_lost``, ``wall_s``, ``realtime_factor``, ``cost_s`` (wall-time split),
-    ``interrupted`` (True when Ctrl-C ended the run early: the metrics cover the steps run, the
-    recording is complete).
+    ``frames``, ``frames_lost``, ``frames_dropped``, ``joints_within_limits``,
+    ``min_joint_margin``, ``events.<name>`` (the controller's event counts), ``success``,
+    ``failure_reason``, ``aborted_at_s`` and ``error`` (a controller error or a non-finite state
+    mid-run ends the run early with these set, it does not raise), ``wall_s``,
+    ``realtime_factor``, ``cost_s`` (wall-time split), ``interrupted`` (True when Ctrl-C ended
+    the run early: the metrics cover the steps run, the recording is complete).
     """
     if isinstance(scenario, str | Path):
         import uvs
@@ -834,7 +874,13 @@ def _summary(m: Mapping[str, Any]) -> None:
     )
     if m.get("recording"):
         lines.append(f"  recording: {m['recording']}  (open it with: rerun {m['recording']})")
+    lines.append("  " + success_line(m))
     print("\n".join(lines), file=sys.stderr)
+
+
+def success_line(m: Mapping[str, Any]) -> str:
+    """``success`` or ``FAILED: <every failed criterion>`` (the metrics' own verdict)."""
+    return "success" if m.get("success") else f"FAILED: {m.get('failure_reason') or 'unknown'}"
 
 
 def demo(

@@ -12,10 +12,12 @@ use pyo3::create_exception;
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList, PyTuple};
+use uvs_core::control::servo::Events;
 use uvs_core::control::servo::Features;
+use uvs_core::sim::faults::FaultInjector;
 use uvs_core::sim::metrics::{Metrics, MetricsAccumulator};
 use uvs_core::sim::runner::{self, ScenarioController};
-use uvs_core::sim::scenario::Scenario;
+use uvs_core::sim::scenario::{Scenario, SuccessConfig};
 use uvs_core::wang_liu::N_MAX;
 
 create_exception!(
@@ -121,6 +123,7 @@ fn sim_laws() -> Vec<(&'static str, &'static str)> {
 pub struct SimController {
     inner: ScenarioController,
     dt: f64,
+    success: SuccessConfig,
 }
 
 fn corners_arg(name: &str, item: &Bound<'_, PyAny>) -> PyResult<[Vector2<f64>; 4]> {
@@ -204,7 +207,11 @@ impl SimController {
     fn new(scenario: &Bound<'_, PyAny>, urdf: &str) -> PyResult<Self> {
         let s = scenario_arg(scenario)?;
         let inner = ScenarioController::new(&s, urdf).map_err(core_err)?;
-        Ok(SimController { inner, dt: s.dt })
+        Ok(SimController {
+            inner,
+            dt: s.dt,
+            success: s.success.clone(),
+        })
     }
 
     /// Torques (n,) for time `t`, joint state `q`, `dq` (n,) and the newest frame.
@@ -309,12 +316,33 @@ impl SimController {
         telemetry_dict(py, &mut self.inner)
     }
 
-    /// A metrics accumulator for a run of `steps` periods of this law.
+    /// A metrics accumulator for a run of `steps` periods of this law (its torque and joint
+    /// limits, and the scenario's `[success]` criterion).
     fn metrics_accumulator(&self, steps: usize) -> PyResult<SimMetrics> {
         Ok(SimMetrics {
-            inner: MetricsAccumulator::new(self.inner.features(), steps, self.inner.tau_limit())
+            inner: self
+                .inner
+                .metrics_accumulator(steps, &self.success)
                 .map_err(core_err)?,
             features: self.inner.features(),
+        })
+    }
+
+    /// Everything handled without stopping so far: {name: count} (`Events::NAMES`).
+    fn events<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let d = PyDict::new(py);
+        let e = self.inner.events();
+        for (k, v) in Events::NAMES.iter().zip(e.values()) {
+            d.set_item(*k, v)?;
+        }
+        Ok(d)
+    }
+
+    /// A fresh injector of the scenario's `[[faults]]` (one per run).
+    fn fault_injector(&self) -> PyResult<PyFaultInjector> {
+        Ok(PyFaultInjector {
+            inner: self.inner.fault_injector().map_err(core_err)?,
+            n: self.inner.dof(),
         })
     }
 }
@@ -327,17 +355,34 @@ pub struct SimMetrics {
 }
 
 /// The metrics of one run as a dict (the keys of `sim_run`, `SimMetrics.summary`, the batch).
+/// The tracking metrics are `None` for a run aborted before its last 20 %; the event counts are
+/// flat keys `events.<name>`.
 pub(crate) fn metrics_dict<'py>(py: Python<'py>, m: &Metrics) -> PyResult<Bound<'py, PyDict>> {
     let md = PyDict::new(py);
-    md.set_item("rms_px_last", m.rms_px_last)?;
-    md.set_item("max_px_last", m.max_px_last)?;
-    md.set_item("area_err_rel_last", m.area_err_rel_last)?;
+    let tracked = m.rms_px_last.is_finite() || m.aborted_at_s.is_none();
+    let opt = |v: f64| tracked.then_some(v);
+    md.set_item("rms_px_last", opt(m.rms_px_last))?;
+    md.set_item("max_px_last", opt(m.max_px_last))?;
+    md.set_item("area_err_rel_last", opt(m.area_err_rel_last))?;
     md.set_item("max_abs_torque", m.max_abs_torque)?;
     md.set_item("torque_within_limits", m.torque_within_limits)?;
     md.set_item("saturated_steps", m.saturated_steps)?;
     md.set_item("steps", m.steps)?;
     md.set_item("frames", m.frames)?;
     md.set_item("frames_lost", m.frames_not_visible)?;
+    md.set_item("frames_dropped", m.frames_dropped)?;
+    md.set_item("joints_within_limits", m.joints_within_limits)?;
+    md.set_item(
+        "min_joint_margin",
+        m.min_joint_margin.is_finite().then_some(m.min_joint_margin),
+    )?;
+    for (k, v) in Events::NAMES.iter().zip(m.events.values()) {
+        md.set_item(format!("events.{k}"), v)?;
+    }
+    md.set_item("success", m.success)?;
+    md.set_item("failure_reason", &m.failure_reason)?;
+    md.set_item("aborted_at_s", m.aborted_at_s)?;
+    md.set_item("error", (!m.error.is_empty()).then_some(&m.error))?;
     md.set_item("wall_s", m.wall_s)?;
     md.set_item("realtime_factor", m.realtime_factor)?;
     Ok(md)
@@ -382,6 +427,30 @@ impl SimMetrics {
         self.inner.frame_not_visible();
     }
 
+    /// Counts an exposed frame the camera dropped.
+    fn frame_dropped(&mut self) {
+        self.inner.frame_dropped();
+    }
+
+    /// Records the true joint state `q`, `dq` (n,) of one period (limits and margins).
+    fn record_joints(&mut self, q: &Bound<'_, PyAny>, dq: &Bound<'_, PyAny>) -> PyResult<()> {
+        let n = self.inner.dof();
+        let qv: [f64; N_MAX] = fixed_vector("q", q, n)?;
+        let dqv: [f64; N_MAX] = fixed_vector("dq", dq, n)?;
+        self.inner.record_joints(&qv[..n], &dqv[..n]);
+        Ok(())
+    }
+
+    /// Takes the controller's event counts (at the end of the run, or at its abort).
+    fn set_events(&mut self, controller: PyRef<'_, SimController>) {
+        self.inner.set_events(controller.inner.events());
+    }
+
+    /// The run stopped at period `step`, time `t`, on `error` (not a success).
+    fn abort(&mut self, step: usize, t: f64, error: &str) {
+        self.inner.abort(step, t, error);
+    }
+
     /// The summary after `wall_s` of wall time for `duration` simulated seconds.
     fn summary<'py>(
         &self,
@@ -403,9 +472,17 @@ pub struct PyFrameClock {
 #[pymethods]
 impl PyFrameClock {
     #[new]
-    fn new(rate_hz: f64, latency_s: f64, noise_px: f64, seed: u64) -> PyResult<Self> {
+    #[pyo3(signature = (rate_hz, latency_s, noise_px, seed, drop_rate=0.0))]
+    fn new(
+        rate_hz: f64,
+        latency_s: f64,
+        noise_px: f64,
+        seed: u64,
+        drop_rate: f64,
+    ) -> PyResult<Self> {
         Ok(PyFrameClock {
             inner: uvs_core::sim::camera::FrameClock::new(rate_hz, latency_s, noise_px, seed)
+                .and_then(|c| c.with_drop_rate(drop_rate))
                 .map_err(core_err)?,
         })
     }
@@ -413,20 +490,31 @@ impl PyFrameClock {
     fn due(&self, t: f64) -> bool {
         self.inner.due(t)
     }
-    /// Exposes a frame at `t`: (index, delivery time, its corner noise (4, 2) in px).
+    /// Exposes a frame at `t`: (index, delivery time, its corner noise (4, 2) in px, whether
+    /// the frame is dropped).
     fn expose<'py>(
         &mut self,
         py: Python<'py>,
         t: f64,
-    ) -> PyResult<(u64, f64, Bound<'py, numpy::PyArray2<f64>>)> {
+    ) -> PyResult<(u64, f64, Bound<'py, numpy::PyArray2<f64>>, bool)> {
         if !t.is_finite() {
             return Err(PyValueError::new_err("t: not finite"));
         }
-        let (i, td) = self.inner.expose(t);
+        let e = self.inner.expose(t);
         let mut n = [Vector2::zeros(); 4];
         self.inner.add_noise(&mut n);
         let flat: Vec<f64> = n.iter().flat_map(|p| [p.x, p.y]).collect();
-        Ok((i, td, to_py_dmatrix(py, 4, 2, &flat)))
+        Ok((
+            e.index,
+            e.t_deliver,
+            to_py_dmatrix(py, 4, 2, &flat),
+            e.dropped,
+        ))
+    }
+    /// Frames dropped so far.
+    #[getter]
+    fn dropped(&self) -> u64 {
+        self.inner.dropped()
     }
     /// Whether a frame to be delivered at `t_deliver` is due at `t`.
     fn deliverable(&self, t_deliver: f64, t: f64) -> bool {
@@ -442,7 +530,71 @@ impl PyFrameClock {
     }
 }
 
-/// Runs a scenario on the Rust plant: (logs {name: (rows, width) array}, metrics dict).
+/// The scenario's `[[faults]]` (`uvs_core::sim::faults::FaultInjector`), applied by the PyBullet
+/// lab exactly where the Rust runner applies them.
+#[pyclass(name = "FaultInjector", module = "uvs._core", unsendable)]
+pub struct PyFaultInjector {
+    inner: FaultInjector,
+    n: usize,
+}
+
+#[pymethods]
+impl PyFaultInjector {
+    /// Whether a frame exposed at `t` misses the marker (an occlusion).
+    fn hidden(&self, t: f64) -> bool {
+        self.inner.hidden(t)
+    }
+
+    /// The frame the controller receives at step time `t`, given the delivered one
+    /// (`None` or `(t_capture, corners (4, 2))`): `None` or `(t_capture, corners (4, 2) array)`.
+    #[pyo3(signature = (t, frame=None))]
+    fn frame<'py>(
+        &mut self,
+        py: Python<'py>,
+        t: f64,
+        frame: Option<&Bound<'py, PyAny>>,
+    ) -> PyResult<Option<(f64, Bound<'py, numpy::PyArray2<f64>>)>> {
+        if !t.is_finite() {
+            return Err(PyValueError::new_err("t: not finite"));
+        }
+        let f = match frame {
+            Some(f) => frame_arg(f)?,
+            None => None,
+        };
+        Ok(self.inner.frame(t, f).map(|(tc, c)| {
+            let flat: Vec<f64> = c.iter().flat_map(|p| [p.x, p.y]).collect();
+            (tc, to_py_dmatrix(py, 4, 2, &flat))
+        }))
+    }
+
+    /// The joint sample `(q, dq)` the controller receives at `t` (copies; the inputs are kept).
+    fn joints<'py>(
+        &mut self,
+        py: Python<'py>,
+        t: f64,
+        q: &Bound<'py, PyAny>,
+        dq: &Bound<'py, PyAny>,
+    ) -> PyResult<(Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>)> {
+        let n = self.n;
+        let mut qv: [f64; N_MAX] = fixed_vector("q", q, n)?;
+        let mut dqv: [f64; N_MAX] = fixed_vector("dq", dq, n)?;
+        self.inner.joints(t, &mut qv[..n], &mut dqv[..n]);
+        Ok((
+            PyArray1::from_slice(py, &qv[..n]),
+            PyArray1::from_slice(py, &dqv[..n]),
+        ))
+    }
+
+    /// Faults applied so far.
+    #[getter]
+    fn applied(&self) -> u64 {
+        self.inner.applied()
+    }
+}
+
+/// Runs a scenario on the Rust plant: (logs {name: (rows, width) array}, metrics dict). A run
+/// that stops on an error mid-run still returns its logs and metrics (`success` False,
+/// `aborted_at_s`, `error`).
 #[pyfunction]
 #[pyo3(signature = (scenario, urdf, duration=None))]
 fn sim_run<'py>(
@@ -488,6 +640,68 @@ fn sim_run<'py>(
     PyTuple::new(py, [logs.into_any(), md.into_any()])
 }
 
+/// The Rust plant of a scenario driven open loop by the torque rows `tau` (steps, n) from the
+/// scenario's `initial_q` at rest: `(q, dq)`, each (steps + 1, n) (row 0 the initial state).
+/// For comparisons of the two plants (joint limits, dynamics).
+#[pyfunction]
+fn sim_plant_rollout<'py>(
+    py: Python<'py>,
+    scenario: &Bound<'py, PyAny>,
+    urdf: &str,
+    tau: PyReadonlyArray2<'py, f64>,
+) -> PyResult<Bound<'py, PyTuple>> {
+    let s = scenario_arg(scenario)?;
+    let model = runner::scenario_model(&s, urdf).map_err(core_err)?;
+    let n = model.dof();
+    let tau = tau.as_array();
+    if tau.ncols() != n {
+        return Err(PyValueError::new_err(format!(
+            "tau: expected shape (steps, {n}), got ({}, {})",
+            tau.nrows(),
+            tau.ncols()
+        )));
+    }
+    if tau.iter().any(|v| !v.is_finite()) {
+        return Err(PyValueError::new_err("tau: contains a non-finite value"));
+    }
+    let q0 = s
+        .robot
+        .initial_q
+        .clone()
+        .ok_or_else(|| PyValueError::new_err("scenario: robot.initial_q is required"))?;
+    let (marker, _) = s.robot.marker_corners_local();
+    let mut plant = uvs_core::sim::plant::Plant::new(
+        model,
+        s.robot.tip(),
+        &marker,
+        s.robot.damping,
+        s.robot.payload_kg,
+        &q0,
+    )
+    .map_err(core_err)?;
+    let steps = tau.nrows();
+    let (mut qs, mut dqs) = (
+        Vec::with_capacity((steps + 1) * n),
+        Vec::with_capacity((steps + 1) * n),
+    );
+    qs.extend_from_slice(plant.q());
+    dqs.extend_from_slice(plant.dq());
+    let mut row = vec![0.0; n];
+    for k in 0..steps {
+        for (r, v) in row.iter_mut().zip(tau.row(k).iter()) {
+            *r = *v;
+        }
+        plant
+            .step(&row, s.dt)
+            .map_err(|e| ControllerError::new_err(format!("step {k}: {e}")))?;
+        qs.extend_from_slice(plant.q());
+        dqs.extend_from_slice(plant.dq());
+    }
+    let q = to_py_dmatrix(py, steps + 1, n, &qs);
+    let dq = to_py_dmatrix(py, steps + 1, n, &dqs);
+    PyTuple::new(py, [q.into_any(), dq.into_any()])
+}
+
 /// The URDF angles of the reduced Gen3 from the seed's `[θ1, θ2, θ4, θ6]` (the one sign map).
 #[pyfunction]
 fn gen3_seed_to_urdf(theta: &Bound<'_, PyAny>) -> PyResult<[f64; 4]> {
@@ -501,10 +715,12 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<SimController>()?;
     m.add_class::<SimMetrics>()?;
     m.add_class::<PyFrameClock>()?;
+    m.add_class::<PyFaultInjector>()?;
     m.add_function(wrap_pyfunction!(sim_scenario_normalize, m)?)?;
     m.add_function(wrap_pyfunction!(sim_scenario_to_toml, m)?)?;
     m.add_function(wrap_pyfunction!(sim_laws, m)?)?;
     m.add_function(wrap_pyfunction!(sim_run, m)?)?;
+    m.add_function(wrap_pyfunction!(sim_plant_rollout, m)?)?;
     m.add_function(wrap_pyfunction!(gen3_seed_to_urdf, m)?)?;
     Ok(())
 }

@@ -80,6 +80,8 @@ class CameraSpec:
     rate_hz: float = 30.0
     latency_s: float = 0.0
     noise_px: float = 0.0
+    #: probability that an exposed frame is lost (drawn by the camera's clock)
+    drop_rate: float = 0.0
     near: float = 0.05
     far: float = 10.0
     #: Explicit intrinsics (px): when given they take precedence over ``fov_deg`` (non-square
@@ -103,7 +105,7 @@ class CameraSpec:
             if isinstance(v, bool) or not isinstance(v, int | np.integer) or not 8 <= v <= 8192:
                 raise ValueError(f"camera.{name} must be an integer in [8, 8192], got {v!r}")
             object.__setattr__(self, name, int(v))
-        for name in ("fov_deg", "rate_hz", "latency_s", "noise_px", "near", "far"):
+        for name in ("fov_deg", "rate_hz", "latency_s", "noise_px", "drop_rate", "near", "far"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
                 raise ValueError(f"camera.{name} must be a finite number, got {v!r}")
@@ -127,6 +129,8 @@ class CameraSpec:
             raise ValueError(f"camera.latency_s must be >= 0, got {self.latency_s}")
         if self.noise_px < 0.0:
             raise ValueError(f"camera.noise_px must be >= 0, got {self.noise_px}")
+        if not 0.0 <= self.drop_rate < 1.0:
+            raise ValueError(f"camera.drop_rate must be in [0, 1), got {self.drop_rate}")
         if not 0.0 < self.near < self.far:
             raise ValueError(
                 f"camera.near/far must satisfy 0 < near < far, got {self.near}, {self.far}"
@@ -480,10 +484,15 @@ class CameraStream:
         )
         from uvs import _core
 
-        self._clock = _core.FrameClock(spec.rate_hz, spec.latency_s, spec.noise_px, int(seed))
+        self._clock = _core.FrameClock(
+            spec.rate_hz, spec.latency_s, spec.noise_px, int(seed), spec.drop_rate
+        )
         self._pending: collections.deque = collections.deque()
         self.frames_captured = 0
         self.frames_lost = 0
+        self.frames_dropped = 0
+        #: set by the loop while a fault hides the marker: frames exposed then see no marker
+        self.hidden = False
         self.events: list[tuple[float, str]] = []
         self._visible: bool | None = None
         self._pool = None
@@ -514,9 +523,14 @@ class CameraStream:
         return out
 
     def _capture(self, t: float) -> None:
-        idx, t_deliver, noise = self._clock.expose(t)
+        idx, t_deliver, noise, dropped = self._clock.expose(t)
         self.frames_captured += 1
-        if self.worker == "none":
+        if dropped:  # lost by the camera: never delivered (nothing rendered)
+            self.frames_dropped += 1
+            return
+        if self.hidden:  # the marker is not seen: no detection (nothing rendered)
+            fut = _Immediate((None, None))
+        elif self.worker == "none":
             rgb = self.camera.render(self.world.client)
             fut = _Immediate(((rgb if self.keep_rgb else None), self.detector.detect(rgb)))
         elif self.worker == "thread":

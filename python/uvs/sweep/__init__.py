@@ -12,9 +12,20 @@
 
 from uvs.sweep.envelope import Envelope, builtin_envelopes, run_seed, schema_supports
 from uvs.sweep.report import report, wilson_interval
-from uvs.sweep.run import RMS_SUCCESS_PX, WALL_CLOCK_COLUMNS, read_results, sweep
+from uvs.sweep.run import (
+    EVENT_NAMES,
+    FAILURE_CAUSES,
+    RMS_SUCCESS_PX,
+    WALL_CLOCK_COLUMNS,
+    failure_causes,
+    read_results,
+    sweep,
+)
 
 __all__ = [
+    "EVENT_NAMES",
+    "FAILURE_CAUSES",
+    "failure_causes",
     "RMS_SUCCESS_PX",
     "WALL_CLOCK_COLUMNS",
     "Envelope",

@@ -57,7 +57,7 @@ ENVELOPE_DIR = Path(scenarios.__file__).resolve().parent / "envelopes"
 
 #: Keys announced for the scenario schema but maybe not accepted yet: draws on them are made
 #: (so the other draws do not change when they land) and applied once `validate` accepts them.
-PENDING_KEYS = ("camera.fx", "camera.fy", "camera.cx", "camera.cy", "camera.drop_rate")
+PENDING_KEYS = ("camera.fx", "camera.fy", "camera.cx", "camera.cy")
 
 #: Keys that are not schema fields but are converted into one.
 DERIVED_KEYS = {"camera.latency_frames": "camera.latency_s = frames / camera.rate_hz"}
@@ -286,7 +286,6 @@ _PROBE_VALUES = {
     "camera.fy": 500.0,
     "camera.cx": 320.0,
     "camera.cy": 240.0,
-    "camera.drop_rate": 0.1,
 }
 
 

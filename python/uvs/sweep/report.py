@@ -16,6 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
+from uvs.sweep.run import EVENT_NAMES, FAILURE_CAUSES
+
 Z95 = 1.959963984540054
 
 
@@ -104,9 +106,9 @@ def report(results: str | Path, out: str | Path) -> Path:
     lines += [
         "## Success per controller",
         "",
-        "| controller | runs | successes | rate | 95 % Wilson | errors | median rms_px_last "
-        "| p90 rms_px_last | median wall (s) |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| controller | runs | successes | rate | 95 % Wilson | errors | aborted "
+        "| median rms_px_last | p90 rms_px_last | median wall (s) |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     wall = np.array([np.nan if v is None else v for v in cols["wall_s"]], dtype=float)
     for k in kinds:
@@ -114,6 +116,7 @@ def report(results: str | Path, out: str | Path) -> Path:
         n = len(idx)
         s = sum(succ[i] for i in idx)
         errors = sum(status[i] == "error" for i in idx)
+        aborted = sum(status[i] == "aborted" for i in idx)
         r = rms[idx]
         r_ok = r[np.isfinite(r)]
         lo, hi = wilson_interval(s, n)
@@ -123,12 +126,19 @@ def report(results: str | Path, out: str | Path) -> Path:
         w = w[np.isfinite(w)]
         per[k] = {"idx": idx, "n": n, "s": s}
         lines.append(
-            f"| {k} | {n} | {s} | {s / n:.1%} | [{lo:.1%}, {hi:.1%}] | {errors} | {_fmt(med)} "
-            f"| {_fmt(p90)} | {_fmt(float(np.median(w)) if w.size else math.nan)} |"
+            f"| {k} | {n} | {s} | {s / n:.1%} | [{lo:.1%}, {hi:.1%}] | {errors} | {aborted} "
+            f"| {_fmt(med)} | {_fmt(p90)} "
+            f"| {_fmt(float(np.median(w)) if w.size else math.nan)} |"
             if n
-            else f"| {k} | 0 | — | — | — | — | — | — | — |"
+            else f"| {k} | 0 | — | — | — | — | — | — | — | — |"
         )
-    lines += ["", "(rms_px_last over the runs that finished; errors have none.)", ""]
+    lines += [
+        "",
+        "(errors: no metrics — the run could not start or panicked; aborted: stopped mid-run by "
+        "an error, with the metrics up to it. rms_px_last over the runs that reached their last "
+        "20 %.)",
+        "",
+    ]
 
     lines += [
         "## Failures by cause",
@@ -136,12 +146,43 @@ def report(results: str | Path, out: str | Path) -> Path:
         "| cause | " + " | ".join(kinds) + " |",
         "|---" * (len(kinds) + 1) + "|",
     ]
+    # a run can fail on several criteria: each of its causes is counted
     causes = Counter(
-        (cols["cause"][i], ctl[i]) for i in range(nrows) if status[i] != "rejected" and not succ[i]
+        (c.strip(), ctl[i])
+        for i in range(nrows)
+        if status[i] != "rejected" and not succ[i]
+        for c in (cols["cause"][i] or "unknown").split(",")
     )
-    for cause in sorted({c for c, _ in causes}):
+    order = {name: i for i, (name, _) in enumerate(FAILURE_CAUSES)}
+    for cause in sorted({c for c, _ in causes}, key=lambda c: (order.get(c, len(order)), c)):
         lines.append(f"| {cause} | " + " | ".join(str(causes[(cause, k)]) for k in kinds) + " |")
-    msgs = Counter((ctl[i], cols["error"][i]) for i in range(nrows) if status[i] == "error")
+    lines += [
+        "",
+        "(A run failing several criteria counts under each. error: no metrics; aborted: stopped "
+        "mid-run by an error; rms: rms_px_last at or above the scenario's success.rms_px_max; "
+        "torque limits; joint position limits (a joint beyond [lower, upper]); joint velocity "
+        "limits (|dq| above the URDF velocity).)",
+    ]
+    ev_cols = [f"events.{e}" for e in EVENT_NAMES if f"events.{e}" in cols]
+    if ev_cols:
+        lines += [
+            "",
+            "## Controller events",
+            "",
+            "Mean count per run (runs with at least one) over the runs with metrics:",
+            "",
+            "| event | " + " | ".join(kinds) + " |",
+            "|---" * (len(kinds) + 1) + "|",
+        ]
+        for c in ev_cols:
+            cells = []
+            for k in kinds:
+                v = [cols[c][i] for i in range(nrows) if ctl[i] == k and cols[c][i] is not None]
+                cells.append(f"{np.mean(v):.4g} ({sum(x > 0 for x in v)})" if v else "—")
+            lines.append(f"| {c[7:]} | " + " | ".join(cells) + " |")
+    msgs = Counter(
+        (ctl[i], cols["error"][i]) for i in range(nrows) if status[i] in ("error", "aborted")
+    )
     if msgs:
         lines += [
             "",

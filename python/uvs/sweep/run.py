@@ -36,8 +36,16 @@ from uvs.sweep.envelope import (
     normalize_kind,
 )
 
-#: Success of a run until the scenario gains its own criterion.
+#: The default ``[success]`` threshold of a scenario (``success.rms_px_max``); the success of a
+#: run is the metrics' own ``success`` (uvs_core::sim::metrics::evaluate_success).
 RMS_SUCCESS_PX = 1.0
+
+#: Event counters of the controller (uvs_core::control::servo::Events::NAMES), one column each.
+EVENT_NAMES = (
+    "frames_accepted", "frames_stale", "frames_future", "frames_outlier", "frames_invalid",
+    "vision_lost", "hold_steps", "regularised_steps", "projection_steps",
+    "adaptation_frozen_steps", "joint_samples_rejected", "joint_limit_steps",
+)  # fmt: skip
 
 #: Columns that depend on the machine's timing, not on the draw (excluded from determinism).
 WALL_CLOCK_COLUMNS = ("wall_s", "realtime_factor")
@@ -65,20 +73,38 @@ RUST_METRICS = {
     "steps": "int64",
     "frames": "int64",
     "frames_lost": "int64",
+    "frames_dropped": "int64",
+    "joints_within_limits": "bool",
+    "min_joint_margin": "float64",
+    "aborted_at_s": "float64",
+    "failure_reason": "string",
+    **{f"events.{k}": "int64" for k in EVENT_NAMES},
 }
+
+#: Failure causes of a run, from the parts of its ``failure_reason`` (in report order).
+FAILURE_CAUSES = (
+    ("error", "error (no metrics)"),
+    ("aborted", "aborted at t = "),
+    ("rms", "rms_px_last"),
+    ("torque limits", "torques beyond"),
+    ("joint position limits", "left its limits"),
+    ("joint velocity limits", "exceeded its velocity limit"),
+)
+
+
+def failure_causes(reason: str | None) -> list[str]:
+    """The causes (`FAILURE_CAUSES` names) of a run's ``failure_reason``, in report order."""
+    parts = [p for p in (reason or "").split("; ") if p]
+    return [name for name, pat in FAILURE_CAUSES if any(pat in p for p in parts)]
 
 
 def _success(status: str, m: dict) -> tuple[bool, str | None]:
-    if status != "ok":
+    """The run's own verdict (the metrics' ``success``); the cause: its failure causes."""
+    if status == "error":
         return False, "error"
-    rms = m.get("rms_px_last")
-    if rms is None or not math.isfinite(rms):
-        return False, "rms_px_last not finite"
-    if m.get("torque_within_limits") is False:
-        return False, "torque beyond limits"
-    if rms >= RMS_SUCCESS_PX:
-        return False, f"rms_px_last >= {RMS_SUCCESS_PX:g} px"
-    return True, None
+    if m.get("success"):
+        return True, None
+    return False, ", ".join(failure_causes(m.get("failure_reason"))) or "unknown"
 
 
 def _run_row(draw: Draw, kind: str, result: Any, base_name: str) -> dict:
@@ -91,11 +117,16 @@ def _run_row(draw: Draw, kind: str, result: Any, base_name: str) -> dict:
     row.update(draw.values)
     if isinstance(result, dict):
         m = {k: v for k, v in result.items() if k not in ("wall_s", "realtime_factor")}
-        m = {k: v for k, v in m.items() if isinstance(v, int | float | bool) or v is None}
+        m = {
+            k: v
+            for k, v in m.items()
+            if isinstance(v, int | float | bool) or v is None or k in ("failure_reason", "error")
+        }
         row.update(m)
         row["wall_s"] = float(result.get("wall_s", math.nan))
-        row["status"] = "ok"
-        row["error"] = None
+        # a run stopped mid-run by an error still has its metrics
+        row["status"] = "aborted" if result.get("aborted_at_s") is not None else "ok"
+        row["error"] = result.get("error")
     else:
         row["status"] = "error"
         row["error"] = str(result)
@@ -148,7 +179,10 @@ def _table(rows: list[dict], columns: list[str], meta: dict):
     }
     types.update(
         {
-            k: getattr(pa, {"float64": "float64", "bool": "bool_", "int64": "int64"}[v])()
+            k: getattr(
+                pa,
+                {"float64": "float64", "bool": "bool_", "int64": "int64", "string": "string"}[v],
+            )()
             for k, v in RUST_METRICS.items()
         }
     )
@@ -314,7 +348,8 @@ def sweep(
         "params": env.param_columns(),
         "unapplied": env.unapplied,
         "unapplied_columns": env.unapplied_columns(),
-        "success": f"status ok, rms_px_last < {RMS_SUCCESS_PX:g} px, torques within limits",
+        "success": "the scenario's [success]: not aborted, rms_px_last < success.rms_px_max, "
+        "torques and joints within their limits",
     }
 
     done_runs: set[tuple[int, str]] = set()
@@ -668,4 +703,13 @@ def _make_runner(plant, backend, workers, env, ray_address, fault):
     return _LocalProcesses(env, workers)
 
 
-__all__ = ["REJECT_CAUSES", "RMS_SUCCESS_PX", "WALL_CLOCK_COLUMNS", "read_results", "sweep"]
+__all__ = [
+    "EVENT_NAMES",
+    "FAILURE_CAUSES",
+    "REJECT_CAUSES",
+    "RMS_SUCCESS_PX",
+    "WALL_CLOCK_COLUMNS",
+    "failure_causes",
+    "read_results",
+    "sweep",
+]

@@ -536,6 +536,15 @@ pub fn forward_dynamics(
     Ok(())
 }
 
+/// Solves `M(q) x = b` in place (`b` becomes x) with the mass matrix factorised by the last
+/// [`forward_dynamics`] call on `data` (allocation-free; for constraint impulses of a plant).
+pub fn solve_last_mass(model: &Model, data: &Data, b: &mut [f64]) -> Result<()> {
+    check_data(model, data)?;
+    check_out("b", b, model.n)?;
+    cholesky_solve(&data.chol, model.n, b);
+    Ok(())
+}
+
 /// Lower Cholesky factor of an n×n row-major SPD matrix, in place (upper part left as is).
 fn cholesky_in_place(a: &mut [f64], n: usize) -> Result<()> {
     for j in 0..n {

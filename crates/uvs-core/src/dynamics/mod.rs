@@ -32,7 +32,7 @@ pub use urdf::UrdfOptions;
 pub use algorithms::{
     coriolis_matrix, forward_dynamics, forward_kinematics, gravity, link_pose, link_poses,
     mass_matrix, point_jacobian, regressor, regressor_transpose_mul, rnea, slotine_li,
-    slotine_li_and_transpose_mul,
+    slotine_li_and_transpose_mul, solve_last_mass,
 };
 pub use inertial::{is_physically_consistent, pseudo_inertia, Inertial};
 pub use spatial::{RigidInertia, Sv, Transform};

@@ -75,7 +75,7 @@ pub fn run_adaptive(
         let t = step as f64 * dt;
         let corners = plant.marker_corners()?;
         if camsim.due(t) {
-            camsim.capture(t, &corners);
+            camsim.capture(t, &corners, false);
         }
         let frame = camsim.deliver(t).filter(|f| f.visible);
         let (mut q, mut dq) = ([0.0; N_MAX], [0.0; N_MAX]);

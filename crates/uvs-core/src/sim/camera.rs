@@ -235,20 +235,40 @@ const QUEUE: usize = 64;
 /// one period are skipped), delivered `latency_s` after its exposure, and carries independent
 /// Gaussian noise of standard deviation `noise_px` on each corner coordinate — eight draws per
 /// exposed frame, visible or not, in exposure order (so the noise stream depends on the frame
-/// index only). The Rust plant projects the marker through [`CameraSim`]; the PyBullet lab renders
-/// and detects, and asks this clock when to expose, when to deliver and how much noise to add.
+/// index only). With a drop rate `r` ([`FrameClock::with_drop_rate`]) each exposed frame is lost
+/// (never delivered) with probability `r`, one uniform draw per exposed frame from a second stream
+/// of the clock (seeded with `seed ^ CAMERA_DROP_SALT`, so the noise stream does not depend on
+/// `r`). The Rust plant projects the marker through [`CameraSim`]; the PyBullet lab renders and
+/// detects, and asks this clock when to expose, whether the frame is dropped, when to deliver and
+/// how much noise to add.
 #[derive(Debug, Clone)]
 pub struct FrameClock {
     period: f64,
     latency_s: f64,
     noise_px: f64,
+    drop_rate: f64,
     next_capture: f64,
     exposed: u64,
+    dropped: u64,
     rng: Rng,
+    drop_rng: Rng,
 }
 
 /// Mixed into a scenario's seed for the camera noise (so it is independent of the estimate draws).
 pub const CAMERA_SEED_SALT: u64 = 0xC0FFEE;
+/// Mixed into a scenario's seed for the dropped-frame draws.
+pub const CAMERA_DROP_SALT: u64 = 0xD809_F4A3;
+
+/// One exposure of a [`FrameClock`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Exposure {
+    /// Index of the frame (0, 1, ... in exposure order, dropped frames included).
+    pub index: u64,
+    /// When the frame is delivered (exposure time + latency).
+    pub t_deliver: f64,
+    /// Whether the frame is lost (never delivered).
+    pub dropped: bool,
+}
 
 impl FrameClock {
     /// `rate_hz > 0`, `latency_s ≥ 0`, `noise_px ≥ 0`; `seed` is the scenario's seed (the noise
@@ -265,10 +285,25 @@ impl FrameClock {
             period: 1.0 / rate_hz,
             latency_s,
             noise_px,
+            drop_rate: 0.0,
             next_capture: 0.0,
             exposed: 0,
+            dropped: 0,
             rng: Rng::new(seed ^ CAMERA_SEED_SALT),
+            drop_rng: Rng::new(seed ^ CAMERA_DROP_SALT),
         })
+    }
+
+    /// The clock with each exposed frame dropped with probability `drop_rate` (0 ≤ r < 1).
+    pub fn with_drop_rate(mut self, drop_rate: f64) -> Result<Self> {
+        if !(drop_rate.is_finite() && (0.0..1.0).contains(&drop_rate)) {
+            return Err(UvsError::Domain {
+                arg: "camera.drop_rate",
+                reason: "must be in [0, 1)",
+            });
+        }
+        self.drop_rate = drop_rate;
+        Ok(self)
     }
 
     /// Whether a frame is due at time `t` (then call [`FrameClock::expose`]).
@@ -276,15 +311,24 @@ impl FrameClock {
         t + 1e-12 >= self.next_capture
     }
 
-    /// Registers the exposure of a frame at `t`; returns its index and delivery time.
-    pub fn expose(&mut self, t: f64) -> (u64, f64) {
+    /// Registers the exposure of a frame at `t`: its index, delivery time and whether it is
+    /// dropped (one draw of the drop stream per exposure when the drop rate is positive).
+    pub fn expose(&mut self, t: f64) -> Exposure {
         self.next_capture += self.period;
         if self.next_capture <= t {
             self.next_capture = t + self.period;
         }
-        let i = self.exposed;
+        let index = self.exposed;
         self.exposed += 1;
-        (i, t + self.latency_s)
+        let dropped = self.drop_rate > 0.0 && self.drop_rng.uniform() < self.drop_rate;
+        if dropped {
+            self.dropped += 1;
+        }
+        Exposure {
+            index,
+            t_deliver: t + self.latency_s,
+            dropped,
+        }
     }
 
     /// Whether a frame to be delivered at `t_deliver` is due at `t`.
@@ -303,6 +347,14 @@ impl FrameClock {
     /// Frames exposed so far.
     pub fn exposed(&self) -> u64 {
         self.exposed
+    }
+    /// Frames dropped so far.
+    pub fn dropped(&self) -> u64 {
+        self.dropped
+    }
+    /// The drop probability.
+    pub fn drop_rate(&self) -> f64 {
+        self.drop_rate
     }
     /// The frame period (s), latency (s) and noise (px).
     pub fn period(&self) -> f64 {
@@ -352,11 +404,19 @@ impl CameraSim {
         self.clock.due(t)
     }
 
-    /// Exposes a frame of the marker corners (world coordinates) at time `t`.
-    pub fn capture(&mut self, t: f64, corners_world: &[Vector3<f64>; 4]) {
-        let (_, t_deliver) = self.clock.expose(t);
+    /// The camera with each exposed frame dropped with probability `drop_rate`.
+    pub fn with_drop_rate(mut self, drop_rate: f64) -> Result<Self> {
+        self.clock = self.clock.with_drop_rate(drop_rate)?;
+        Ok(self)
+    }
+
+    /// Exposes a frame of the marker corners (world coordinates) at time `t`; `hidden`: the
+    /// marker is not seen (an occlusion). Returns whether the frame was dropped.
+    pub fn capture(&mut self, t: f64, corners_world: &[Vector3<f64>; 4], hidden: bool) -> bool {
+        let e = self.clock.expose(t);
+        let t_deliver = e.t_deliver;
         let mut px = [Vector2::zeros(); 4];
-        let mut visible = true;
+        let mut visible = !hidden;
         for (o, c) in px.iter_mut().zip(corners_world.iter()) {
             match self.camera.project(c) {
                 Some(p) if self.camera.in_image(&p) => *o = p,
@@ -372,9 +432,13 @@ impl CameraSim {
             centroid: centroid.unwrap_or_else(Vector2::zeros),
             area: quad_area(&px),
         };
+        if e.dropped {
+            return true;
+        }
         if let Some(slot) = self.queue.iter_mut().find(|s| s.is_none()) {
             *slot = Some((t_deliver, frame));
         }
+        false
     }
 
     /// The newest frame whose latency has expired at time `t` (older expired frames are
@@ -483,7 +547,7 @@ mod tests {
         for k in 0..1000 {
             let t = k as f64 * 1e-3;
             if sim.due(t) {
-                sim.capture(t, &corners);
+                sim.capture(t, &corners, false);
             }
             if let Some(f) = sim.deliver(t) {
                 assert!(f.visible);
@@ -514,7 +578,7 @@ mod tests {
         .unwrap();
         let mut sim = CameraSim::new(cam, 100.0, 0.0, 0.0, 1).unwrap();
         let far = [Vector3::new(5.0, 0.0, 0.0); 4];
-        sim.capture(0.0, &far);
+        sim.capture(0.0, &far, false);
         assert!(!sim.deliver(0.0).unwrap().visible);
         assert!(
             PinholeCamera::look_at([0.0; 3], [0.0; 3], [0.0, 1.0, 0.0], 50.0, 640, 480).is_err()
@@ -523,6 +587,35 @@ mod tests {
             PinholeCamera::look_at([0.0, 0.0, 1.0], [0.0; 3], [0.0, 0.0, 1.0], 50.0, 640, 480)
                 .is_err()
         );
+    }
+
+    #[test]
+    fn dropped_frames_follow_the_rate_and_leave_the_noise_stream_alone() {
+        let mut a = FrameClock::new(100.0, 0.0, 1.0, 7).unwrap();
+        let mut b = FrameClock::new(100.0, 0.0, 1.0, 7)
+            .unwrap()
+            .with_drop_rate(0.5)
+            .unwrap();
+        let mut c = b.clone();
+        let mut drops = 0;
+        for k in 0..4000 {
+            let t = k as f64 * 0.01;
+            let (ea, eb) = (a.expose(t), b.expose(t));
+            assert!(!ea.dropped);
+            assert_eq!(eb.dropped, c.expose(t).dropped); // deterministic per seed
+            drops += usize::from(eb.dropped);
+            let (mut na, mut nb) = ([Vector2::zeros(); 4], [Vector2::zeros(); 4]);
+            a.add_noise(&mut na);
+            b.add_noise(&mut nb);
+            c.add_noise(&mut [Vector2::zeros(); 4]);
+            assert_eq!(na, nb);
+        }
+        assert_eq!(drops as u64, b.dropped());
+        assert!((1850..=2150).contains(&drops), "{drops} of 4000 dropped");
+        assert!(FrameClock::new(100.0, 0.0, 0.0, 1)
+            .unwrap()
+            .with_drop_rate(1.0)
+            .is_err());
     }
 
     #[test]

@@ -3,14 +3,24 @@
 //! law's desired features, torque statistics and frame counts, summarised over the run and over
 //! its last 20 %.
 
-use crate::control::servo::Features;
+use crate::control::servo::{Events, Features};
+use crate::dynamics::JointLimits;
 use crate::error::{Result, UvsError};
 use crate::sim::camera::{quad_area, quad_centroid};
+use crate::sim::scenario::SuccessConfig;
 use crate::wang_liu::N_MAX;
 use nalgebra::Vector2;
 
 /// Fraction of the run at its end over which the tracking metrics are taken.
 pub const LAST_FRACTION: f64 = 0.2;
+
+/// How far (rad) a joint may be beyond a position limit and still count as within it: a joint
+/// that reaches its stop at more than `JOINT_LIMIT_TOL_RAD / dt` (0.1 rad/s at 1 kHz) penetrates
+/// it by more than this for one period on both plants (PyBullet's limit constraint acts only
+/// once the joint is past the limit, and so does the Rust plant's).
+pub const JOINT_LIMIT_TOL_RAD: f64 = 1e-4;
+/// Relative tolerance on the velocity limits.
+pub const JOINT_VELOCITY_TOL: f64 = 1e-6;
 
 /// Summary of a run (the `--metrics` JSON).
 #[derive(Debug, Clone, PartialEq, Default)]
@@ -27,8 +37,27 @@ pub struct Metrics {
     pub steps: usize,
     pub frames: usize,
     pub frames_not_visible: usize,
+    /// Exposed frames lost by the camera (`camera.drop_rate`).
+    pub frames_dropped: usize,
     pub wall_s: f64,
     pub realtime_factor: f64,
+    /// Whether every joint with position limits stayed within `[lower, upper]` (to
+    /// [`JOINT_LIMIT_TOL_RAD`]) and every joint's speed within its URDF velocity limit, over the
+    /// whole run (true state of the plant).
+    pub joints_within_limits: bool,
+    /// The closest any joint came to a position limit (rad; negative: beyond it; `+∞` when no
+    /// joint has position limits).
+    pub min_joint_margin: f64,
+    /// What the controller handled without stopping ([`crate::sim::runner::ScenarioController::events`]).
+    pub events: Events,
+    /// Whether the run meets the scenario's `[success]` criterion.
+    pub success: bool,
+    /// Every failed criterion, `"; "`-separated (empty on success).
+    pub failure_reason: String,
+    /// Simulated time at which the run stopped on an error (`None`: it ran to the end).
+    pub aborted_at_s: Option<f64>,
+    /// The error that stopped the run (empty if none).
+    pub error: String,
 }
 
 /// Accumulates [`Metrics`] one control period at a time (allocation-free).
@@ -40,7 +69,49 @@ pub struct MetricsAccumulator {
     n: usize,
     sq_sum: f64,
     n_last: usize,
+    /// Position limits (lower, upper; ±∞ for none) and velocity limits (+∞ for none).
+    q_lim: [(f64, f64, f64); N_MAX],
+    q_out: [bool; N_MAX],
+    dq_out: [bool; N_MAX],
+    joint_names: Vec<String>,
+    success: SuccessConfig,
     m: Metrics,
+}
+
+/// Sets `m.success` and `m.failure_reason` from the criterion `c`: the run was not aborted,
+/// `rms_px_last < rms_px_max`, and (when required) torques and joints within their limits.
+/// `joint_failures` lists, per joint, its name and whether it left its position limits and its
+/// velocity limit. The one definition of success of both plants and of `uvs sweep`.
+pub fn evaluate_success(m: &mut Metrics, c: &SuccessConfig, joint_failures: &[(&str, bool, bool)]) {
+    let mut why: Vec<String> = Vec::new();
+    if let Some(t) = m.aborted_at_s {
+        why.push(format!("aborted at t = {t:.3} s: {}", m.error));
+    }
+    if m.aborted_at_s.is_some() && !m.rms_px_last.is_finite() {
+        // aborted before the last 20 %: no tracking error to judge
+    } else if !m.rms_px_last.is_finite() {
+        why.push("rms_px_last is not finite".into());
+    } else if m.rms_px_last >= c.rms_px_max {
+        why.push(format!(
+            "rms_px_last {:.3} px >= {} px",
+            m.rms_px_last, c.rms_px_max
+        ));
+    }
+    if c.require_torques_within_limits && !m.torque_within_limits {
+        why.push("torques beyond their limits".into());
+    }
+    if c.require_joints_within_limits {
+        for (name, pos, vel) in joint_failures {
+            if *pos {
+                why.push(format!("{name} left its limits"));
+            }
+            if *vel {
+                why.push(format!("{name} exceeded its velocity limit"));
+            }
+        }
+    }
+    m.success = why.is_empty();
+    m.failure_reason = why.join("; ");
 }
 
 impl MetricsAccumulator {
@@ -70,12 +141,85 @@ impl MetricsAccumulator {
             n,
             sq_sum: 0.0,
             n_last: 0,
+            q_lim: [(f64::NEG_INFINITY, f64::INFINITY, f64::INFINITY); N_MAX],
+            q_out: [false; N_MAX],
+            dq_out: [false; N_MAX],
+            joint_names: (1..=n).map(|i| format!("joint {i}")).collect(),
+            success: SuccessConfig::default(),
             m: Metrics {
                 torque_within_limits: true,
+                joints_within_limits: true,
+                min_joint_margin: f64::INFINITY,
                 steps,
                 ..Metrics::default()
             },
         })
+    }
+
+    /// The accumulator with the arm's joint limits (URDF: position limits where `lower < upper`
+    /// and both finite, velocity limits where positive and finite), its joint names (for the
+    /// failure reasons) and the scenario's success criterion.
+    pub fn with_joints(
+        mut self,
+        names: &[String],
+        limits: &[JointLimits],
+        success: &SuccessConfig,
+    ) -> Result<Self> {
+        if names.len() != self.n || limits.len() != self.n {
+            return Err(UvsError::Domain {
+                arg: "joint_limits",
+                reason: "one name and one limit per active joint",
+            });
+        }
+        for (o, l) in self.q_lim.iter_mut().zip(limits) {
+            let pos = l.lower.is_finite() && l.upper.is_finite() && l.lower < l.upper;
+            let vel = l.velocity.is_finite() && l.velocity > 0.0;
+            *o = (
+                if pos { l.lower } else { f64::NEG_INFINITY },
+                if pos { l.upper } else { f64::INFINITY },
+                if vel { l.velocity } else { f64::INFINITY },
+            );
+        }
+        self.joint_names = names.to_vec();
+        self.success = success.clone();
+        Ok(self)
+    }
+
+    /// Records the true joint state of one period (allocation-free).
+    pub fn record_joints(&mut self, q: &[f64], dq: &[f64]) {
+        for (i, (&qi, &vi)) in q.iter().zip(dq.iter()).take(self.n).enumerate() {
+            let (lo, hi, vmax) = self.q_lim[i];
+            let margin = (qi - lo).min(hi - qi);
+            if !(margin >= -JOINT_LIMIT_TOL_RAD) {
+                self.q_out[i] = true;
+                self.m.joints_within_limits = false;
+            }
+            if margin < self.m.min_joint_margin || margin.is_nan() {
+                self.m.min_joint_margin = margin;
+            }
+            if !(vi.abs() <= vmax * (1.0 + JOINT_VELOCITY_TOL)) {
+                self.dq_out[i] = true;
+                self.m.joints_within_limits = false;
+            }
+        }
+    }
+
+    /// The controller's event counts at the end of the run (or at its abort).
+    pub fn set_events(&mut self, events: Events) {
+        self.m.events = events;
+    }
+
+    /// Counts an exposed frame the camera dropped.
+    pub fn frame_dropped(&mut self) {
+        self.m.frames_dropped += 1;
+    }
+
+    /// The run stopped at period `step` (time `t`) on `error`: the metrics cover the periods
+    /// before it, and the run is not a success.
+    pub fn abort(&mut self, step: usize, t: f64, error: &str) {
+        self.m.aborted_at_s = Some(t);
+        self.m.error = error.to_string();
+        self.m.steps = step;
     }
 
     /// Tracking error of one period: the true image of the marker's corners `px` against the
@@ -113,6 +257,11 @@ impl MetricsAccumulator {
             Features::Points(1) => out.extend_from_slice(centre.as_slice()),
             Features::Points(_) => px.iter().for_each(|p| out.extend_from_slice(p.as_slice())),
         }
+    }
+
+    /// Number of active joints.
+    pub fn dof(&self) -> usize {
+        self.n
     }
 
     /// The first period of the last 20 % (from which the tracking error counts).
@@ -177,6 +326,8 @@ impl MetricsAccumulator {
         self.m.wall_s = wall_s;
         self.m.rms_px_last = if self.n_last > 0 {
             (self.sq_sum / self.n_last as f64).sqrt()
+        } else if self.m.aborted_at_s.is_some() {
+            f64::NAN
         } else {
             0.0
         };
@@ -185,11 +336,95 @@ impl MetricsAccumulator {
         } else {
             f64::INFINITY
         };
+        let fails: Vec<(&str, bool, bool)> = (0..self.n)
+            .map(|i| (self.joint_names[i].as_str(), self.q_out[i], self.dq_out[i]))
+            .collect();
+        evaluate_success(&mut self.m, &self.success, &fails);
         self.m
     }
 
     /// The summary so far (for partial results).
     pub fn snapshot(&self, wall_s: f64, duration: f64) -> Metrics {
         self.clone().finish(wall_s, duration)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn acc() -> MetricsAccumulator {
+        let lim = |lower, upper, velocity| JointLimits {
+            lower,
+            upper,
+            effort: 10.0,
+            velocity,
+        };
+        let names = ["a".to_string(), "b".to_string()];
+        MetricsAccumulator::new(Features::Points(1), 10, &[10.0, 10.0])
+            .unwrap()
+            .with_joints(
+                &names,
+                &[
+                    lim(-1.0, 1.0, 2.0),
+                    lim(f64::NEG_INFINITY, f64::INFINITY, 3.0),
+                ],
+                &SuccessConfig::default(),
+            )
+            .unwrap()
+    }
+
+    #[test]
+    fn joint_limits_margins_and_the_verdict() {
+        let mut a = acc();
+        a.record_joints(&[0.5, 100.0], &[1.0, -2.9]);
+        a.record_joints(&[-0.9, -100.0], &[-2.0, 2.9]);
+        let m = a.snapshot(1.0, 1.0);
+        assert!(m.joints_within_limits && m.success, "{}", m.failure_reason);
+        assert!((m.min_joint_margin - 0.1).abs() < 1e-12);
+        assert!(m.failure_reason.is_empty());
+        // within the tolerance beyond the limit, then beyond it; a speed over its limit
+        a.record_joints(&[1.0 + 0.5 * JOINT_LIMIT_TOL_RAD, 0.0], &[0.0, 0.0]);
+        assert!(a.snapshot(1.0, 1.0).joints_within_limits);
+        a.record_joints(&[1.01, 0.0], &[0.0, 3.1]);
+        let m = a.snapshot(1.0, 1.0);
+        assert!(!m.joints_within_limits && !m.success);
+        assert!((m.min_joint_margin + 0.01).abs() < 1e-12);
+        assert_eq!(
+            m.failure_reason,
+            "a left its limits; b exceeded its velocity limit"
+        );
+        // the verdict lists every failed criterion, the abort first
+        let mut a = acc();
+        a.record_torques(&[11.0, 0.0]);
+        a.abort(3, 0.25, "singular");
+        let m = a.snapshot(1.0, 1.0);
+        assert_eq!(m.aborted_at_s, Some(0.25));
+        assert_eq!(m.steps, 3);
+        assert_eq!(
+            m.failure_reason,
+            "aborted at t = 0.250 s: singular; torques beyond their limits"
+        );
+        let mut m = Metrics {
+            rms_px_last: 3.2,
+            torque_within_limits: true,
+            ..Metrics::default()
+        };
+        evaluate_success(
+            &mut m,
+            &SuccessConfig::default(),
+            &[("joint_6", true, false)],
+        );
+        assert_eq!(
+            m.failure_reason,
+            "rms_px_last 3.200 px >= 1 px; joint_6 left its limits"
+        );
+        let lax = SuccessConfig {
+            rms_px_max: 5.0,
+            require_torques_within_limits: false,
+            require_joints_within_limits: false,
+        };
+        evaluate_success(&mut m, &lax, &[("joint_6", true, false)]);
+        assert!(m.success && m.failure_reason.is_empty());
     }
 }

@@ -3,6 +3,7 @@
 
 pub mod batch;
 pub mod camera;
+pub mod faults;
 pub mod metrics;
 pub mod plant;
 pub mod runner;

@@ -1,5 +1,15 @@
 //! The Rust plant: forward dynamics of a URDF arm with its true parameters, integrated at the
-//! control rate, carrying a square planar marker on a chosen link.
+//! control rate, carrying a square planar marker on a chosen link, with the URDF's joint
+//! position limits enforced as PyBullet enforces them.
+//!
+//! Joint limits, as measured in PyBullet (`docs/robustness.md`): a revolute joint with
+//! `lower < upper` gets a unilateral velocity constraint once it is at or past a limit at the
+//! start of a step (no speculative contact: a fast joint crosses its limit by `dt·q̇` in the
+//! step it reaches it); the constraint then asks for the velocity `q̇⁺ = ERP·(limit − q)/dt`
+//! (ERP = 0.2, Bullet's default `erp2`) or anything pointing back inside, through a joint
+//! impulse that reaches every joint through `M⁻¹` (projected Gauss–Seidel on the active rows,
+//! as Bullet's solver). The velocity limit of the URDF is *not* enforced (PyBullet does not clamp
+//! a torque-controlled joint's speed); continuous joints have no limit.
 
 use crate::dynamics::{self, Data, Model};
 use crate::error::{check_finite, check_len, Result, UvsError};
@@ -16,7 +26,14 @@ pub struct Plant {
     target_link: usize,
     marker: [Vector3<f64>; 4],
     jac: Vec<f64>,
+    /// Position limits of the active joints (`±∞` where there are none).
+    lower: Vec<f64>,
+    upper: Vec<f64>,
 }
+
+/// Error-reduction parameter of the joint-limit constraint (Bullet's default `erp2`).
+pub const JOINT_LIMIT_ERP: f64 = 0.2;
+const PGS_ITERATIONS: usize = 100;
 
 impl Plant {
     /// `model`: the true arm (active joints only); `target_link`: the link carrying the marker,
@@ -52,7 +69,16 @@ impl Plant {
             model
         };
         let data = Data::new(&model);
+        let (mut lower, mut upper) = (vec![f64::NEG_INFINITY; n], vec![f64::INFINITY; n]);
+        for (i, l) in model.joint_limits().iter().enumerate().take(n) {
+            if l.lower.is_finite() && l.upper.is_finite() && l.lower < l.upper {
+                lower[i] = l.lower;
+                upper[i] = l.upper;
+            }
+        }
         Ok(Plant {
+            lower,
+            upper,
             data,
             q: q0.to_vec(),
             dq: vec![0.0; n],
@@ -107,19 +133,76 @@ impl Plant {
             &tau_eff[..n],
             &mut self.ddq,
         )?;
-        for ((q, v), a) in self
-            .q
-            .iter_mut()
-            .zip(self.dq.iter_mut())
-            .zip(self.ddq.iter())
-        {
+        for (v, a) in self.dq.iter_mut().zip(self.ddq.iter()) {
             *v += dt * a;
+        }
+        self.joint_limit_impulses(dt)?;
+        for (q, v) in self.q.iter_mut().zip(self.dq.iter()) {
             *q += dt * *v;
         }
         if self.q.iter().chain(self.dq.iter()).any(|v| !v.is_finite()) {
             return Err(UvsError::NonFinite { arg: "plant state" });
         }
         Ok(())
+    }
+
+    /// The joint-limit constraint on the velocities `dq` after the unconstrained update (see the
+    /// module's documentation); allocation-free.
+    fn joint_limit_impulses(&mut self, dt: f64) -> Result<()> {
+        const N: usize = crate::wang_liu::N_MAX;
+        let n = self.q.len();
+        // active rows: (joint, target velocity, sign of the allowed impulse)
+        let mut rows = [(0usize, 0.0f64, 0.0f64); N];
+        let mut k = 0;
+        for i in 0..n {
+            let (q, lo, hi) = (self.q[i], self.lower[i], self.upper[i]);
+            if hi - q <= 0.0 {
+                rows[k] = (i, JOINT_LIMIT_ERP * (hi - q) / dt, -1.0);
+                k += 1;
+            } else if q - lo <= 0.0 {
+                rows[k] = (i, JOINT_LIMIT_ERP * (lo - q) / dt, 1.0);
+                k += 1;
+            }
+        }
+        if k == 0 {
+            return Ok(());
+        }
+        // columns of M⁻¹ for the active joints
+        let mut cols = [[0.0f64; N]; N];
+        for (r, col) in rows[..k].iter().zip(cols.iter_mut()) {
+            col[r.0] = 1.0;
+            dynamics::solve_last_mass(&self.model, &self.data, &mut col[..n])?;
+        }
+        let mut lambda = [0.0f64; N];
+        for _ in 0..PGS_ITERATIONS {
+            let mut change = 0.0f64;
+            for (r, (&(j, target, sign), col)) in rows[..k].iter().zip(cols.iter()).enumerate() {
+                let a = col[j];
+                if !(a > 0.0) {
+                    continue;
+                }
+                // the row is satisfied when sign·(dq_j − target) ≥ 0 with sign·λ ≥ 0
+                let new = sign * (lambda[r] + (target - self.dq[j]) / a);
+                let new = sign * new.max(0.0);
+                let d = new - lambda[r];
+                if d != 0.0 {
+                    for (v, c) in self.dq.iter_mut().zip(col.iter()) {
+                        *v += c * d;
+                    }
+                    lambda[r] = new;
+                    change = change.max(d.abs());
+                }
+            }
+            if change <= 1e-15 {
+                break;
+            }
+        }
+        Ok(())
+    }
+
+    /// The position limits of the active joints (`±∞` where there are none).
+    pub fn position_limits(&self) -> (&[f64], &[f64]) {
+        (&self.lower, &self.upper)
     }
 
     /// Marker corners in the world, in the order they were given (top-left, top-right,
@@ -177,4 +260,80 @@ pub fn with_point_mass(model: Model, link: usize, m: f64) -> Result<Model> {
     p[8] -= m * c.y * c.z;
     p[9] += m * (c.x * c.x + c.y * c.y);
     model.with_parameters(&params)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const GEN3: &str = include_str!("../../../../python/uvs/robots/data/gen3.urdf");
+
+    fn reduced_gen3() -> Plant {
+        let active = ["joint_1", "joint_2", "joint_4", "joint_6"];
+        let locked = [("joint_3", 0.0), ("joint_5", 0.0), ("joint_7", 0.0)];
+        let model =
+            Model::from_urdf_str(GEN3, "base_link", "target_link", Some(&active), &locked).unwrap();
+        let marker = [[0.0, 0.0, 0.0]; 4];
+        Plant::new(
+            model,
+            "target_link",
+            &marker,
+            0.0,
+            0.0,
+            &[0.0, 0.3, 1.2, -2.1],
+        )
+        .unwrap()
+    }
+
+    /// joint_6 pushed into its upper limit (2.23 rad) by a constant 3 N·m while a PD holds the
+    /// others: it crosses the limit only in the step that reaches it (by `dt·q̇`, as PyBullet),
+    /// is then brought back at the ERP rate and rests on the limit, never beyond that first
+    /// penetration; the continuous joint_1 has no limit.
+    #[test]
+    fn a_joint_driven_into_its_limit_stops_there() {
+        let mut p = reduced_gen3();
+        let (dt, hi) = (1e-3, 2.23);
+        assert_eq!(p.position_limits().1[3], hi);
+        assert_eq!(p.position_limits().0[0], f64::NEG_INFINITY);
+        let q0 = p.q().to_vec();
+        let (mut max_q, mut first_pen, mut v_impact) = (f64::NEG_INFINITY, None, 0.0);
+        for k in 0..3000 {
+            let (q, dq) = (p.q().to_vec(), p.dq().to_vec());
+            let mut tau: Vec<f64> = (0..4)
+                .map(|i| -200.0 * (q[i] - q0[i]) - 20.0 * dq[i])
+                .collect();
+            tau[3] = 3.0;
+            p.step(&tau, dt).unwrap();
+            let qj = p.q()[3];
+            if qj > hi && first_pen.is_none() {
+                first_pen = Some((k, qj - hi));
+                v_impact = dq[3];
+            }
+            max_q = max_q.max(qj);
+        }
+        let (k, pen) = first_pen.expect("the joint reached its limit");
+        assert!(v_impact > 10.0, "a fast impact: {v_impact} rad/s");
+        assert!(pen > 0.0 && pen < dt * (v_impact + 1.0), "{pen}");
+        assert!(
+            (max_q - hi - pen).abs() < 1e-12,
+            "never beyond the first penetration"
+        );
+        assert!(k < 1000);
+        assert!(
+            (p.q()[3] - hi).abs() < 1e-9 && p.dq()[3].abs() < 1e-6,
+            "{:?}",
+            p.q()
+        );
+        // a continuous joint spins freely past ±π
+        let mut p = reduced_gen3();
+        for _ in 0..3000 {
+            let (q, dq) = (p.q().to_vec(), p.dq().to_vec());
+            let mut tau: Vec<f64> = (0..4)
+                .map(|i| -200.0 * (q[i] - q0[i]) - 20.0 * dq[i])
+                .collect();
+            tau[0] = 30.0;
+            p.step(&tau, dt).unwrap();
+        }
+        assert!(p.q()[0] > 2.0 * std::f64::consts::PI, "{}", p.q()[0]);
+    }
 }

@@ -3,6 +3,7 @@
 //! same accumulator the PyBullet lab uses).
 
 use super::camera::{quad_area, quad_centroid, CameraSim, PinholeCamera, Rng};
+use super::faults::{FaultConfig, FaultInjector};
 use super::metrics::{Metrics, MetricsAccumulator};
 use super::plant::Plant;
 use super::scenario::{Scenario, TrajectoryConfig};
@@ -100,6 +101,8 @@ pub struct ScenarioController {
     n: usize,
     /// Law-independent events (frame timing, joint samples, joint-limit shield).
     events: Events,
+    /// The scenario's `[[faults]]` (checked against the arm's joints at construction).
+    faults: Vec<FaultConfig>,
 }
 
 impl ScenarioController {
@@ -196,7 +199,9 @@ impl ScenarioController {
             )));
         }
         let n = model.dof();
+        FaultInjector::new(&s.faults, model.joint_names())?;
         Ok(ScenarioController {
+            faults: s.faults.clone(),
             servo,
             model,
             camera: cam,
@@ -207,6 +212,25 @@ impl ScenarioController {
             n,
             events: Events::default(),
         })
+    }
+
+    /// A fresh injector of the scenario's `[[faults]]` (one per run).
+    pub fn fault_injector(&self) -> Result<FaultInjector> {
+        FaultInjector::new(&self.faults, self.model.joint_names())
+    }
+
+    /// A metrics accumulator for a run of `steps` periods of this controller: its features,
+    /// torque and joint limits, joint names and the scenario's `[success]` criterion.
+    pub fn metrics_accumulator(
+        &self,
+        steps: usize,
+        success: &super::scenario::SuccessConfig,
+    ) -> Result<MetricsAccumulator> {
+        MetricsAccumulator::new(self.features(), steps, &self.tau_limit)?.with_joints(
+            self.model.joint_names(),
+            self.model.joint_limits(),
+            success,
+        )
     }
 
     /// The law's registry name.
@@ -317,6 +341,11 @@ pub fn run(scenario: &Scenario, urdf: &str, duration: Option<f64>) -> Result<Run
 
 /// [`run`] with the laws of `registry`; `log = false` keeps the metrics only (batch sweeps).
 /// Allocates the logs up front; the loop itself calls only allocation-free code.
+///
+/// Errors before the run (an invalid scenario or duration, a law that cannot be built) are
+/// returned as `Err`. An error *during* the run (the law gives up, the plant's state becomes
+/// non-finite) ends the loop: the output then holds the logs up to that period and the metrics
+/// of the periods run, with `aborted_at_s`, `error` and `success = false`.
 pub fn run_with(
     scenario: &Scenario,
     urdf: &str,
@@ -358,11 +387,13 @@ pub fn run_with(
         ctl.q0(),
     )?;
     let c = &s.camera;
-    let mut camsim = CameraSim::new(*ctl.camera(), c.rate_hz, c.latency_s, c.noise_px, s.seed)?;
+    let mut camsim = CameraSim::new(*ctl.camera(), c.rate_hz, c.latency_s, c.noise_px, s.seed)?
+        .with_drop_rate(c.drop_rate)?;
+    let mut faults = ctl.fault_injector()?;
     let features = ctl.features();
     let feat_w = features.width();
     let est_w = ctl.estimate_names().len();
-    let mut acc = MetricsAccumulator::new(features, steps, ctl.tau_limit())?;
+    let mut acc = ctl.metrics_accumulator(steps, &s.success)?;
     let last_from = acc.last_from();
 
     let n_log = if log { steps / s.log_every + 1 } else { 0 };
@@ -388,6 +419,18 @@ pub fn run_with(
         mk("observer_error", 2),
     ];
     let wall = Instant::now();
+    // An error inside the loop ends the run, recorded (not returned).
+    macro_rules! or_abort {
+        ($e:expr, $step:expr, $t:expr) => {
+            match $e {
+                Ok(v) => v,
+                Err(err) => {
+                    acc.abort($step, $t, &err.to_string());
+                    break;
+                }
+            }
+        };
+    }
     for step in 0..steps {
         let t = step as f64 * dt;
         let logging = log && step % s.log_every == 0;
@@ -395,34 +438,49 @@ pub fn run_with(
         // last 20 %); the other periods only count torques (a metrics-only sweep skips the FK).
         let need_image = camsim.due(t) || logging || step >= last_from;
         let corners = if need_image {
-            plant.marker_corners()?
+            or_abort!(plant.marker_corners(), step, t)
         } else {
             [nalgebra::Vector3::zeros(); 4]
         };
         if camsim.due(t) {
-            camsim.capture(t, &corners);
+            if camsim.capture(t, &corners, faults.hidden(t)) {
+                acc.frame_dropped();
+            }
             acc.frame_captured();
         }
         let frame = camsim.deliver(t);
         if frame.is_some_and(|f| !f.visible) {
             acc.frame_not_visible();
         }
-        let frame = frame.filter(|f| f.visible);
+        // the faults act between the camera and the controller, and on the joint sample
+        let frame = faults.frame(
+            t,
+            frame
+                .filter(|f| f.visible)
+                .map(|f| (f.t_capture, f.corners)),
+        );
         let mut q = [0.0; N_MAX];
         let mut dq = [0.0; N_MAX];
         q[..n].copy_from_slice(plant.q());
         dq[..n].copy_from_slice(plant.dq());
+        acc.record_joints(&q[..n], &dq[..n]);
+        let (mut qm, mut dqm) = (q, dq);
+        faults.joints(t, &mut qm[..n], &mut dqm[..n]);
         let mut tau = [0.0; N_MAX];
-        tau[..n].copy_from_slice(ctl.step(
-            t,
-            dt,
-            &q[..n],
-            &dq[..n],
-            frame.as_ref().map(|f| (f.t_capture, &f.corners)),
-        )?);
+        tau[..n].copy_from_slice(or_abort!(
+            ctl.step(
+                t,
+                dt,
+                &qm[..n],
+                &dqm[..n],
+                frame.as_ref().map(|(tc, c)| (*tc, c)),
+            ),
+            step,
+            t
+        ));
         if !need_image {
             acc.record_torques(&tau[..n]);
-            plant.step(&tau[..n], dt)?;
+            or_abort!(plant.step(&tau[..n], dt), step, t);
             continue;
         }
         // True (noise-free, current) image of the marker for the metrics.
@@ -446,8 +504,9 @@ pub fn run_with(
                 .for_each(|p| ch[12].data.extend_from_slice(p.as_slice()));
             ch[13].data.extend_from_slice(&tel.observer_error);
         }
-        plant.step(&tau[..n], dt)?;
+        or_abort!(plant.step(&tau[..n], dt), step, t);
     }
+    acc.set_events(ctl.events());
     let metrics = acc.finish(wall.elapsed().as_secs_f64(), duration);
     Ok(RunOutput {
         channels: ch.into_iter().collect(),

@@ -44,6 +44,46 @@ pub struct Scenario {
     pub controller: toml::Table,
     pub estimates: EstimatesConfig,
     pub trajectory: TrajectoryConfig,
+    /// `[success]`: when a run counts as a success (default: [`SuccessConfig::default`]).
+    #[serde(default)]
+    pub success: SuccessConfig,
+    /// `[[faults]]`: faults injected into the run (see [`crate::sim::faults`]).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub faults: Vec<crate::sim::faults::FaultConfig>,
+}
+
+fn default_rms_px_max() -> f64 {
+    1.0
+}
+fn default_true() -> bool {
+    true
+}
+
+/// `[success]`: the criterion of a successful run, the same on both plants
+/// ([`crate::sim::metrics::evaluate_success`]): the run finished (no abort), the RMS image error
+/// of the last 20 % is below `rms_px_max`, and (when required) every torque and every joint
+/// stayed within its limits.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SuccessConfig {
+    /// Largest RMS image error over the last 20 % of the run (px, exclusive).
+    #[serde(default = "default_rms_px_max")]
+    pub rms_px_max: f64,
+    #[serde(default = "default_true")]
+    pub require_torques_within_limits: bool,
+    /// Joint positions within the URDF limits and speeds within the URDF velocity limits.
+    #[serde(default = "default_true")]
+    pub require_joints_within_limits: bool,
+}
+
+impl Default for SuccessConfig {
+    fn default() -> Self {
+        SuccessConfig {
+            rms_px_max: default_rms_px_max(),
+            require_torques_within_limits: true,
+            require_joints_within_limits: true,
+        }
+    }
 }
 
 /// `[robot]`: the arm, the joints that move, where it starts and where the marker sits.
@@ -175,6 +215,10 @@ pub struct CameraConfig {
     pub latency_s: f64,
     #[serde(default)]
     pub noise_px: f64,
+    /// Probability that an exposed frame is lost (0 ≤ r < 1), drawn per frame from the camera's
+    /// own random stream.
+    #[serde(default)]
+    pub drop_rate: f64,
 }
 
 fn default_fov() -> f64 {
@@ -423,6 +467,14 @@ impl Scenario {
         if c.fx.is_some() != c.fy.is_some() {
             return bad("camera: give both fx and fy (or neither)");
         }
+        if !(c.drop_rate.is_finite() && (0.0..1.0).contains(&c.drop_rate)) {
+            return bad("camera.drop_rate must be in [0, 1)");
+        }
+        let sc = &self.success;
+        if !(sc.rms_px_max.is_finite() && sc.rms_px_max > 0.0) {
+            return bad("success.rms_px_max must be positive (px)");
+        }
+        crate::sim::faults::validate(&self.faults, None)?;
         let e = &self.estimates;
         if !(e.camera_error.is_finite()
             && e.camera_error > -1.0

@@ -159,7 +159,7 @@ impl Setup {
             let t = step as f64 * dt;
             let corners = plant.marker_corners().expect("corners");
             if camsim.due(t) {
-                camsim.capture(t, &corners);
+                camsim.capture(t, &corners, false);
             }
             let frame = camsim
                 .deliver(t)

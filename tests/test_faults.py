@@ -1,0 +1,129 @@
+"""Faults on both plants (docs/robustness.md): the marker lost 0.5 s and 3 s, 50 % dropped
+frames, 1 px of pixel noise, 3 frames of latency, a +300 px outlier, a repeated and a
+future-stamped frame, a wild joint sample (+3 rad) and a 1000 rad/s velocity spike — injected by
+the scenario's ``[[faults]]`` / ``[camera]`` keys, the same code on the Rust plant and in the
+PyBullet lab (rendered camera, ArUco detection).
+
+Each run must finish without an exception or an abort, keep every torque and every joint within
+its limits, and have its image error (true projection, the logs' ``error_px``) back under 1 px
+within 3 s of the fault's end and below it from then on. A persistent condition (drops, noise,
+latency) has no end: the run must succeed by its scenario's criterion instead (rms over the last
+20 % < 1 px, limits respected).
+
+The control laws are being made robust in parallel (issue 10): the cases that fail on this
+branch are marked xfail (not strict); the lead removes the marks once the robust laws land.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import uvs
+
+DURATION_S = 10.0
+FAULT_AT_S = 4.0
+RECOVER_S = 3.0
+LAW = pytest.mark.xfail(reason="issue 10: law robustness", strict=False)
+
+#: case -> (scenario overrides, end of the fault (s) or None for a persistent condition)
+CASES = {
+    "marker_lost_0.5s": (
+        {"faults": [{"kind": "occlusion", "start_s": FAULT_AT_S, "duration_s": 0.5}]},
+        FAULT_AT_S + 0.5,
+    ),
+    "marker_lost_3s": (
+        {"faults": [{"kind": "occlusion", "start_s": 3.0, "duration_s": 3.0}]},
+        6.0,
+    ),
+    "drop_50pct": ({"camera": {"drop_rate": 0.5}}, None),
+    "noise_1px": ({"camera": {"noise_px": 1.0}}, None),
+    "latency_3_frames": ("latency", None),
+    "outlier_300px": (
+        {"faults": [{"kind": "outlier", "t_s": FAULT_AT_S, "offset_px": [300.0, 0.0]}]},
+        FAULT_AT_S,
+    ),
+    "repeated_frame": ({"faults": [{"kind": "repeat_frame", "t_s": FAULT_AT_S}]}, FAULT_AT_S),
+    "future_frame": (
+        {"faults": [{"kind": "future_frame", "t_s": FAULT_AT_S, "ahead_s": 0.1}]},
+        FAULT_AT_S,
+    ),
+    "wild_joint_3rad": (
+        {"faults": [{"kind": "wild_joint", "t_s": FAULT_AT_S, "joint": 0, "offset_rad": 3.0}]},
+        FAULT_AT_S,
+    ),
+    "velocity_spike_1000": (
+        {"faults": [{"kind": "velocity_spike", "t_s": FAULT_AT_S, "joint": 0, "rad_s": 1000.0}]},
+        FAULT_AT_S,
+    ),
+}
+
+#: (plant, scenario, case) combinations that fail on the infra branch (measured; see the
+#: module docstring).
+FAILING: set[tuple[str, str, str]] = set()
+
+
+def _scenario(name: str, case: str) -> dict:
+    overrides, _ = CASES[case]
+    if overrides == "latency":
+        rate = uvs.scenarios.load(name)["camera"]["rate_hz"]
+        overrides = {"camera": {"latency_s": 3.0 / rate}}
+    return uvs.scenarios.load(name, overrides)
+
+
+def _run(plant: str, sc: dict):
+    if plant == "rust":
+        return uvs.run_rust(sc, duration=DURATION_S)
+    return uvs.lab.run_pybullet(sc, duration=DURATION_S, progress=False, with_logs=True)
+
+
+def recovery_time(t: np.ndarray, err: np.ndarray, after: float, tol: float = 1.0) -> float:
+    """The first logged time >= ``after`` from which the error stays below ``tol`` to the end
+    of the run (inf if it is not below at the end)."""
+    t, err = np.asarray(t), np.asarray(err)
+    above = np.nonzero((t >= after) & ~(err < tol))[0]
+    if above.size == 0:
+        return float(t[t >= after][0]) if np.any(t >= after) else float("inf")
+    last = above[-1]
+    return float(t[last + 1]) if last + 1 < t.size else float("inf")
+
+
+def test_recovery_time_is_measured_from_the_logs():
+    t = np.arange(0.0, 10.0, 0.5)
+    err = np.where((t > 4.0) & (t < 6.0), 5.0, 0.2)
+    assert recovery_time(t, err, 4.0) == 6.0
+    err[-1] = 2.0
+    assert recovery_time(t, err, 4.0) == float("inf")
+    assert recovery_time(t, np.full_like(t, 0.1), 4.0) == 4.0
+
+
+def _params():
+    out = []
+    for plant in ("rust", "pybullet"):
+        for name in ("leite-translation", "wang-liu-circle"):
+            for case in CASES:
+                marks = [LAW] if (plant, name, case) in FAILING else []
+                out.append(
+                    pytest.param(plant, name, case, marks=marks, id=f"{plant}-{name}-{case}")
+                )
+    return out
+
+
+@pytest.mark.parametrize(("plant", "name", "case"), _params())
+def test_fault(plant, name, case):
+    sc = _scenario(name, case)
+    logs, m = _run(plant, sc)  # no exception: a law that gives up is an aborted run
+    assert m["aborted_at_s"] is None, m["failure_reason"]
+    assert m["torque_within_limits"], m["failure_reason"]
+    assert m["joints_within_limits"], (m["min_joint_margin"], m["failure_reason"])
+    end = CASES[case][1]
+    if end is None:
+        assert m["success"], m["failure_reason"]
+    else:
+        rec = recovery_time(logs["t"], logs["error_px"], end)
+        assert rec <= end + RECOVER_S, (
+            f"error under 1 px only from t = {rec} s (fault ended at {end} s); "
+            f"max after +3 s: {np.max(logs['error_px'][logs['t'] >= end + RECOVER_S]):.3f} px"
+        )
+    if plant == "rust" and case == "drop_50pct":
+        assert 0.4 * m["frames"] < m["frames_dropped"] < 0.6 * m["frames"]
