@@ -151,8 +151,13 @@ fn dropped_frames_follow_the_rate_and_are_counted() {
         "{}",
         m.frames_dropped
     );
+    // every exposed frame is dropped or delivered, but for those still in flight (20 ms) at the end
     let delivered = frames(&seen).len();
-    assert_eq!(delivered + m.frames_dropped, m.frames);
+    let accounted = delivered + m.frames_dropped;
+    assert!(
+        accounted <= m.frames && accounted + 2 >= m.frames,
+        "{accounted}"
+    );
     // deterministic per seed, different for another seed
     let stamps = |v: &[Seen]| frames(v).iter().map(|f| f.1).collect::<Vec<_>>();
     let (again, seen2) = run(&s, 2.0);
@@ -189,7 +194,9 @@ fn a_run_that_fails_midway_still_has_its_metrics_and_logs() {
 
 #[test]
 fn success_follows_the_scenario_criterion() {
-    let s = scenario("[success]\nrms_px_max = 1e-9\n", None);
+    // the recorder's desired point is the last (noisy) centroid: an error of a fraction of a px
+    let mut s = scenario("[success]\nrms_px_max = 1e-3\n", None);
+    s.camera.noise_px = 0.5;
     let (out, _) = run(&s, 0.5);
     assert!(!out.metrics.success);
     assert!(

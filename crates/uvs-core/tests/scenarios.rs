@@ -29,7 +29,11 @@ fn run_named(name: &str) -> RunOutput {
     out
 }
 
+// The Rust plant now stops joint_6 at its URDF limit as PyBullet does (docs/robustness.md);
+// leite-translation drove it to -2.53 rad (limit -2.23) and, stopped there, no longer tracks
+// (rms 27.7 px on this branch). The robust Leite law (issue 10) is made in parallel.
 #[test]
+#[ignore = "issue 10: law robustness (Leite drives joint_6 into its limit)"]
 fn leite_translation_tracks_with_unknown_camera_and_dynamics() {
     let (s, _) = load("leite-translation");
     assert!(s.estimates.camera_error >= 0.3 && s.estimates.dynamics_error >= 0.3);
@@ -75,6 +79,27 @@ fn wang_liu_circle_tracks_and_beats_the_miscalibrated_baseline() {
 }
 
 #[test]
+fn leite_translation_stops_joint_6_at_its_limit() {
+    let out = run_named("leite-translation");
+    let q = &out.channel("q").unwrap().data;
+    let j6 = q
+        .iter()
+        .skip(3)
+        .step_by(4)
+        .cloned()
+        .fold(f64::INFINITY, f64::min);
+    // it reaches the limit (it used to go to -2.53 rad) and passes it by one step's travel at most
+    assert!(j6 < -2.2 && j6 > -2.23 - 0.01, "joint_6 down to {j6}");
+    let m = &out.metrics;
+    assert!(m.min_joint_margin < 0.0 && !m.joints_within_limits && !m.success);
+    assert!(
+        m.failure_reason.contains("joint_6 left its limits"),
+        "{}",
+        m.failure_reason
+    );
+}
+
+#[test]
 fn scenario_files_round_trip() {
     for name in ["leite-translation", "wang-liu-circle", "ibvs-baseline"] {
         let (s, _) = load(name);
@@ -88,11 +113,13 @@ fn scenario_files_round_trip() {
 
 /// The servo-interface refactor (one `Servo` trait, the registry, arms of any size) changed no
 /// number: the built-in scenarios reproduce the metrics of the code before it (rms to 1e-6 px;
-/// values recorded on the earlier main with `uvs.run_rust(name)`).
+/// values recorded on the earlier main with `uvs.run_rust(name)`). leite-translation is left out
+/// since the Rust plant gained joint limits: its run reached joint_6 = -2.53 rad, beyond the
+/// limit the plant now enforces (rms 0.26737021979547637 px, max |τ| 17.069100697051482 N·m
+/// without limits).
 #[test]
 fn builtin_metrics_match_the_pre_refactor_values() {
     for (name, rms, max_tau) in [
-        ("leite-translation", 0.26737021979547637, 17.069100697051482),
         ("wang-liu-circle", 0.4094885578169324, 12.816800006549002),
         ("ibvs-baseline", 0.9592766823415316, 14.268574543865833),
     ] {
