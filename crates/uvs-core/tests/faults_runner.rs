@@ -11,7 +11,9 @@ use uvs_core::sim::scenario::Scenario;
 const URDF: &str = include_str!("../../../python/uvs/robots/data/gen3.urdf");
 
 /// wang-liu-circle with the recorder law, 60 Hz camera, 20 ms latency, no noise, plus `extra`
-/// TOML (faults, camera keys appended at the end).
+/// TOML (faults, camera keys appended at the end). The safety layer of `ScenarioController::step`
+/// is off, so that the law sees exactly what the fault injector hands over
+/// (`faults_reach_the_safety_layer` checks them with it on).
 fn scenario(extra: &str, fail_at: Option<f64>) -> Scenario {
     let base = include_str!("../../../python/uvs/scenarios/wang-liu-circle.toml");
     let start = base.find("[controller]").unwrap();
@@ -27,6 +29,9 @@ fn scenario(extra: &str, fail_at: Option<f64>) -> Scenario {
     s.camera.rate_hz = 60.0;
     s.camera.latency_s = 0.02;
     s.camera.noise_px = 0.0;
+    s.safety.frame_gate = false;
+    s.safety.joint_gate = false;
+    s.safety.joint_limit_shield = false;
     s
 }
 
@@ -261,4 +266,27 @@ fn bad_faults_are_refused_naming_the_key() {
         err.contains("faults[0].joint") && err.contains("joint_6"),
         "{err}"
     );
+}
+
+#[test]
+fn faults_reach_the_safety_layer() {
+    let mut s = scenario(
+        "[[faults]]\nkind = \"future_frame\"\nt_s = 0.5\nahead_s = 0.5\n\
+         [[faults]]\nkind = \"repeat_frame\"\nt_s = 0.7\n\
+         [[faults]]\nkind = \"wild_joint\"\nt_s = 0.6\njoint = 1\noffset_rad = 3.0\n",
+        None,
+    );
+    s.safety = Scenario::from_toml(include_str!(
+        "../../../python/uvs/scenarios/wang-liu-circle.toml"
+    ))
+    .unwrap()
+    .safety;
+    assert!(s.safety.frame_gate && s.safety.joint_gate);
+    let (out, seen) = run(&s, 1.0);
+    let e = &out.metrics.events;
+    assert_eq!((e.frames_future, e.frames_stale), (1, 1), "{e:?}");
+    assert!(e.joint_samples_rejected >= 1, "{e:?}");
+    // the law never saw the future stamp nor the wild sample
+    assert!(seen.iter().all(|x| x.frame.is_none_or(|f| f.0 <= x.t)));
+    assert!(seen.windows(2).all(|w| (w[1].q[1] - w[0].q[1]).abs() < 0.1));
 }

@@ -50,6 +50,10 @@ pub struct Scenario {
     /// `[[faults]]`: faults injected into the run (see [`crate::sim::faults`]).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub faults: Vec<crate::sim::faults::FaultConfig>,
+    /// `[safety]`: the law-independent safety layer (frame gate, joint-sample gate,
+    /// joint-limit shield); on by default.
+    #[serde(default)]
+    pub safety: crate::control::safety::SafetyConfig,
 }
 
 fn default_rms_px_max() -> f64 {
@@ -412,6 +416,7 @@ impl Scenario {
         if self.log_every == 0 {
             return bad("log_every must be at least 1");
         }
+        self.safety.validate()?;
         let r = &self.robot;
         let n = r.active_joints.as_ref().map_or(0, Vec::len);
         if n == 0 || n > crate::wang_liu::N_MAX {
