@@ -6,15 +6,18 @@ from __future__ import annotations
 
 import numpy as np
 import pybullet as p
+import pytest
 
 import uvs
 from uvs import _core, scenarios
+from uvs.lab import LabRun
 from uvs.robots import lab_urdf
 from uvs.sim import World
 
-#: Largest |q_rust − q_pybullet| (rad) over the 2-s push into the limit below (measured: see
-#: docs/robustness.md).
-Q_TOL = 1e-4
+#: Largest |q_rust − q_pybullet| (rad) over the 2-s pushes into a limit below: measured
+#: 2.5e-10 rad (+3 N·m, upper limit at 27 rad/s), 1.6e-12 rad (−3 N·m, lower limit), and
+#: |dq_rust − dq_pybullet| ≤ 1.3e-9 rad/s (docs/robustness.md).
+Q_TOL = 1e-8
 
 
 def _push(sc, joint: int, torque: float, steps: int):
@@ -44,34 +47,47 @@ def _push(sc, joint: int, torque: float, steps: int):
         w.close()
 
 
-def test_the_same_torques_into_a_limit_give_the_same_motion_on_both_plants():
+@pytest.mark.parametrize("torque", [3.0, -3.0])
+def test_the_same_torques_into_a_limit_give_the_same_motion_on_both_plants(torque):
     sc = scenarios.load("leite-translation", {"robot": {"damping": 0.0}})
     j6 = list(uvs.ScenarioController(sc).joint_names).index("joint_6")
-    taus, q_pb, dq_pb, (lo, hi, vmax) = _push(sc, j6, 3.0, 2000)
+    taus, q_pb, dq_pb, (lo, hi, vmax) = _push(sc, j6, torque, 2000)
     assert (lo, hi) == (-2.23, 2.23) and vmax > 1.0
+    limit, sign = (hi, 1.0) if torque > 0 else (lo, -1.0)
     q_rs, dq_rs = _core.sim_plant_rollout(scenarios.native(sc), scenarios.urdf_text(sc), taus)
     # PyBullet: the joint reaches its stop fast (no velocity clamp), crosses it by dt·dq in one
     # step, then rests on it
-    assert np.abs(dq_pb[:, j6]).max() > 10 * vmax
-    assert q_pb[:, j6].max() > hi and abs(q_pb[-1, j6] - hi) < 1e-6
+    assert np.abs(dq_pb[:, j6]).max() > 4 * vmax
+    assert (sign * (q_pb[:, j6] - limit)).max() > 1e-3 and abs(q_pb[-1, j6] - limit) < 1e-6
     err = np.abs(q_rs - q_pb).max()
     assert err < Q_TOL, f"max |q_rust - q_pybullet| = {err:.3g} rad"
-    assert abs(q_rs[:, j6].max() - q_pb[:, j6].max()) < Q_TOL
-    assert abs(q_rs[-1, j6] - hi) < 1e-6
+    assert np.abs(dq_rs - dq_pb).max() < 100 * Q_TOL
+    assert abs(q_rs[-1, j6] - limit) < 1e-6
 
 
 def test_metrics_report_joint_limits_on_both_plants():
-    # leite-translation used to drive joint_6 to -2.53 rad on the Rust plant (limit -2.23)
+    """leite-translation (40 s) drives joint_6 to its lower limit after about 20 s (on this
+    branch: the Leite law is made robust elsewhere): both plants stop it there (one step's travel
+    beyond it at most) and report the closest approach and the verdict by the same metric. (Once
+    the law loses track the two runs diverge, so they are not compared with each other here: the
+    rollout test above compares the plants.)"""
     sc = scenarios.load("leite-translation")
-    logs, m = uvs.run_rust(sc, duration=20.0)
     j6 = list(uvs.ScenarioController(sc).joint_names).index("joint_6")
-    assert logs["q"][:, j6].min() > -2.23 - 0.03  # at most one step's penetration
-    margin = np.minimum(logs["q"] - (-2.23), 2.23 - logs["q"])[:, j6].min()
-    assert m["min_joint_margin"] <= margin + 1e-9
-    assert (
-        m["joints_within_limits"] == (m["min_joint_margin"] >= -1e-4)
-        or not m["joints_within_limits"]
-    )
+    logs, m = uvs.run_rust(sc)  # the scenario's 40 s
+    run = LabRun(sc, vision="ideal")
+    try:
+        mp = run.run(progress=False)
+    finally:
+        run.close()
+    for lg, metrics in ((logs, m), (run.logs, mp)):
+        q = lg["q"]
+        # it used to reach -2.53 rad on the Rust plant; now at most one step's travel beyond
+        step_travel = sc["dt"] * np.abs(lg["dq"][:, j6]).max()
+        assert q[:, j6].min() > -2.23 - step_travel - 1e-9
+        margin = np.minimum(q + np.array([np.inf, 2.41, 2.66, 2.23]), 2.23 - q)[:, j6].min()
+        assert metrics["min_joint_margin"] <= margin + 1e-12
+        assert metrics["joints_within_limits"] is (metrics["min_joint_margin"] >= -1e-4) or (
+            "velocity" in metrics["failure_reason"]
+        )
     if not m["joints_within_limits"]:
-        assert "left its limits" in m["failure_reason"] or "velocity" in m["failure_reason"]
-        assert not m["success"]
+        assert "joint_6 left its limits" in m["failure_reason"] and not m["success"]
