@@ -28,6 +28,8 @@ LAW = pytest.mark.xfail(reason="issue 10: law robustness", strict=False)
 
 #: case -> (scenario overrides, end of the fault (s) or None for a persistent condition)
 CASES = {
+    # the reference: the same check without a fault (a law that fails it fails every case)
+    "no_fault": ({}, FAULT_AT_S),
     "marker_lost_0.5s": (
         {"faults": [{"kind": "occlusion", "start_s": FAULT_AT_S, "duration_s": 0.5}]},
         FAULT_AT_S + 0.5,

@@ -530,6 +530,9 @@ impl PyFrameClock {
     }
 }
 
+/// A joint sample `(q, dq)` as two arrays.
+type JointPair<'py> = (Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>);
+
 /// The scenario's `[[faults]]` (`uvs_core::sim::faults::FaultInjector`), applied by the PyBullet
 /// lab exactly where the Rust runner applies them.
 #[pyclass(name = "FaultInjector", module = "uvs._core", unsendable)]
@@ -574,7 +577,7 @@ impl PyFaultInjector {
         t: f64,
         q: &Bound<'py, PyAny>,
         dq: &Bound<'py, PyAny>,
-    ) -> PyResult<(Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>)> {
+    ) -> PyResult<JointPair<'py>> {
         let n = self.n;
         let mut qv: [f64; N_MAX] = fixed_vector("q", q, n)?;
         let mut dqv: [f64; N_MAX] = fixed_vector("dq", dq, n)?;

@@ -190,14 +190,14 @@ impl MetricsAccumulator {
         for (i, (&qi, &vi)) in q.iter().zip(dq.iter()).take(self.n).enumerate() {
             let (lo, hi, vmax) = self.q_lim[i];
             let margin = (qi - lo).min(hi - qi);
-            if !(margin >= -JOINT_LIMIT_TOL_RAD) {
+            if margin.is_nan() || margin < -JOINT_LIMIT_TOL_RAD {
                 self.q_out[i] = true;
                 self.m.joints_within_limits = false;
             }
             if margin < self.m.min_joint_margin || margin.is_nan() {
                 self.m.min_joint_margin = margin;
             }
-            if !(vi.abs() <= vmax * (1.0 + JOINT_VELOCITY_TOL)) {
+            if vi.is_nan() || vi.abs() > vmax * (1.0 + JOINT_VELOCITY_TOL) {
                 self.dq_out[i] = true;
                 self.m.joints_within_limits = false;
             }

@@ -178,7 +178,7 @@ impl Plant {
             let mut change = 0.0f64;
             for (r, (&(j, target, sign), col)) in rows[..k].iter().zip(cols.iter()).enumerate() {
                 let a = col[j];
-                if !(a > 0.0) {
+                if a.is_nan() || a <= 0.0 {
                     continue;
                 }
                 // the row is satisfied when sign·(dq_j − target) ≥ 0 with sign·λ ≥ 0
