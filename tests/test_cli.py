@@ -70,7 +70,7 @@ def test_a_failed_run_exits_1_and_says_why(tmp_path):
     assert r.returncode == 1, (r.stdout, r.stderr)
     last = r.stdout.splitlines()[-1].split(None, 1)
     assert last[0] == "success" and last[1].startswith("NO: rms_px_last "), r.stdout
-    assert ">= 1e-06 px" in last[1]
+    assert last[1].endswith(">= 0.000001 px"), last
     r = uvs_cli("run", "wang-liu-circle", "--plant", "rust", "--duration", "0.5", "--json", *strict)
     assert r.returncode == 1
     m = json.loads(r.stdout)

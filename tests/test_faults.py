@@ -20,6 +20,7 @@ import numpy as np
 import pytest
 
 import uvs
+import uvs.lab
 
 DURATION_S = 10.0
 FAULT_AT_S = 4.0

@@ -79,9 +79,9 @@ def test_builtin_envelopes_load_and_check():
         assert env.duration_s == 20.0
         cols = env.param_columns()
         assert "geometry.orbit_rad" in cols and "camera.noise_px" in cols
-        # The camera's principal point and dropped frames wait for the schema: said, not hidden.
-        if not uvs.sweep.schema_supports("camera.drop_rate"):
-            assert any("camera.drop_rate" in u for u in env.unapplied)
+        # Dropped frames are in the schema now: the default envelopes' draws are applied.
+        assert uvs.sweep.schema_supports("camera.drop_rate")
+        assert not any("camera.drop_rate" in u for u in env.unapplied)
 
 
 @pytest.mark.parametrize(

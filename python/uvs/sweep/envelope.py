@@ -298,6 +298,7 @@ _PROBE_VALUES = {
     "camera.fy": 500.0,
     "camera.cx": 320.0,
     "camera.cy": 240.0,
+    "camera.drop_rate": 0.1,
 }
 
 
