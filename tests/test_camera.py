@@ -52,6 +52,7 @@ def test_spec_table_round_trip_and_validation():
         "rate_hz",
         "latency_s",
         "noise_px",
+        "drop_rate",
     }
     clip = CameraSpec(near=0.2, far=5.0)
     assert CameraSpec.from_dict(clip.to_dict()) == clip and clip.to_dict()["near"] == 0.2
