@@ -61,9 +61,23 @@ CASES = {
     ),
 }
 
-#: (plant, scenario, case) combinations that fail on the infra branch (measured; see the
-#: module docstring).
-FAILING: set[tuple[str, str, str]] = set()
+#: (plant, scenario, case) combinations that fail on the infra branch, measured on both plants
+#: (issue 10). Leite: a 3-s occlusion, 1 px of noise and a +300 px outlier make it lose track
+#: (rms 180-270 px, joints beyond their limits; on PyBullet the outlier run is back under 1 px
+#: only at 9.0 s). Wang-Liu (wang-liu-circle) is not under 1 px in 7-10 s even without a fault
+#: (2.7-2.8 px: its error rises again after about 5 s and settles late in the 60-s scenario), and
+#: 1 px of noise (theta_hat non-finite, t = 3.1 s) and the outlier (a point behind the estimated
+#: camera, t = 5.5-5.8 s) abort it. The repeated and future-stamped frame and the joint faults
+#: change nothing on either law (the safety layer withholds them: the runs equal the no-fault
+#: run).
+FAILING: set[tuple[str, str, str]] = {
+    *(
+        (plant, "leite-translation", case)
+        for plant in ("rust", "pybullet")
+        for case in ("marker_lost_3s", "noise_1px", "outlier_300px")
+    ),
+    *((plant, "wang-liu-circle", case) for plant in ("rust", "pybullet") for case in CASES),
+}
 
 
 def _scenario(name: str, case: str) -> dict:
