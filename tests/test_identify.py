@@ -206,6 +206,7 @@ def test_identify_reads_the_logs_of_uvs_run(tmp_path):
     assert (
         main(
             ["run", "leite-translation", "--plant", "rust", "--duration", "6", "--logs", str(logs)]
+            + ["--set", "success.rms_px_max=1e9"]  # (exit 0 whatever the tracking: a log is wanted)
         )
         == 0
     )
