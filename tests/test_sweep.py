@@ -79,9 +79,9 @@ def test_builtin_envelopes_load_and_check():
         assert env.duration_s == 20.0
         cols = env.param_columns()
         assert "geometry.orbit_rad" in cols and "camera.noise_px" in cols
-        # The camera's principal point and dropped frames wait for the schema: said, not hidden.
-        if not uvs.sweep.schema_supports("camera.drop_rate"):
-            assert any("camera.drop_rate" in u for u in env.unapplied)
+        # Dropped frames are in the schema now: the default envelopes' draws are applied.
+        assert uvs.sweep.schema_supports("camera.drop_rate")
+        assert not any("camera.drop_rate" in u for u in env.unapplied)
 
 
 @pytest.mark.parametrize(
@@ -313,7 +313,11 @@ def test_a_sweep_row_is_the_run_of_its_scenario(tmp_path):
         for k in ("rms_px_last", "max_px_last", "max_abs_torque", "frames", "steps"):
             assert row[k] == m[k], k
         assert row["status"] == "ok" and row["run_seed"] == sc["seed"]
-        assert row["success"] == (m["rms_px_last"] < 1.0 and m["torque_within_limits"])
+        # the run's own verdict, not the sweep's
+        assert row["success"] == m["success"]
+        assert row["failure_reason"] == m["failure_reason"]
+        causes = ", ".join(uvs.sweep.failure_causes(m["failure_reason"]))
+        assert row["cause"] == (None if m["success"] else causes)
 
 
 def test_ibvs_uncalibrated_is_the_baseline_with_the_adaptive_laws_wrong_camera(tmp_path):
