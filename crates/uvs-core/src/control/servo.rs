@@ -300,6 +300,10 @@ pub struct Telemetry {
     pub estimate_error: f64,
     /// The law's Lyapunov function at the truth (NaN where it cannot be evaluated; 0 if none).
     pub lyapunov: f64,
+    /// The terms of the law's Lyapunov function where it has them (Wang–Liu (38): `[½s_qᵀHs_q,
+    /// ½ΔθᵀΓΔθ, ½ΔφᵀK4Δφ, ½‖θ̂ − θ̂_prev‖²_Γ]`, the last the Euler step since the previous
+    /// refresh); zeros otherwise.
+    pub lyapunov_terms: [f64; 4],
     /// Observer error `e_o` (Leite) or zeros.
     pub observer_error: [f64; 2],
     /// Observer estimate `p̂_xy` (Leite only).
@@ -319,6 +323,7 @@ impl Default for Telemetry {
             n_estimates: 0,
             estimate_error: 0.0,
             lyapunov: 0.0,
+            lyapunov_terms: [0.0; 4],
             observer_error: [0.0; 2],
             p_hat_xy: None,
             events: Events::default(),

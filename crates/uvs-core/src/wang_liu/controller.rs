@@ -28,7 +28,7 @@ use super::kernels::{
 };
 use super::pinv::{Pinv, PinvConfig};
 use super::potential::{potential_gradient, singularity_measure, PotentialParams};
-use super::{Dims, ImageVector, JointVector, PointJacobian, QMatrix, Theta, K_MAX};
+use super::{Dims, ImageVector, JointVector, PointJacobian, QMatrix, Theta, K_MAX, N_THETA};
 use crate::error::{check_finite, check_len, Result, UvsError};
 
 /// Which form of the adaptive rule (32) is integrated.
@@ -42,6 +42,161 @@ pub enum AdaptiveLaw {
     /// The printed eq. (32) with the unknown true depths of `h` replaced by the estimates:
     /// `Y(ẏ_r) ĥ + Lᵀ s_q + …` (the cancellation is then only approximate).
     Printed,
+    /// The robust law (the scenarios' default, `docs/theory.md`, "The robust law"): the camera
+    /// estimate descends the projection error only, through a noise-sized dead zone, and is
+    /// projected (Γ-metric) onto a convex set of physically meaningful parameters,
+    /// `θ̂_{k+1} = Proj_Ω(θ̂_k − dt Γ⁻¹{Σ W_jᵀB1 DZ(e_j) + B2‖s_q‖²∂U/∂θ̂})`, Ω = {points at
+    /// least `z_min` in front of the estimated camera} ∩ {‖θ̂ − θ̂(0)‖_Γ ≤ R}. No `ẏ` enters θ̂̇,
+    /// so `½ΔθᵀΓΔθ` is non-increasing by itself; the hot path regularises instead of erroring
+    /// (depth floor, damped pseudo-inverse) and counts what it did ([`LawEvents`]).
+    Robust,
+}
+
+/// Settings of [`AdaptiveLaw::Robust`] (ignored by the other laws).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RobustParams {
+    /// `z_min = min_depth_ratio · z_ref`, `z_ref` the smallest estimated depth at the first
+    /// step (|m34| if that is not positive): the depth half-spaces of Ω.
+    pub min_depth_ratio: f64,
+    /// `R = ball_ratio · ‖θ̂(0)‖_Γ`, the radius of the Γ-ball of Ω around θ̂(0).
+    pub ball_ratio: f64,
+    /// Dead zone of the projection error of point i: `d_i = ĉz_i (dead_zone_px + dead_zone_sigmas · σ̂ √2)`
+    /// with σ̂ the measured image noise (px per coordinate, [`WangLiu::set_noise_level`]).
+    pub dead_zone_sigmas: f64,
+    /// Fixed part of the dead zone (px).
+    pub dead_zone_px: f64,
+    /// diag B3 = b3 I of the velocity-prediction term `Σ G'_jᵀ B3 δ_j`, `δ_j = Q̂_j q̇ − ĉz_j ẏ_j
+    /// = G'_j Δθ` (0 disables it).
+    pub b3: f64,
+}
+
+impl Default for RobustParams {
+    fn default() -> Self {
+        Self {
+            min_depth_ratio: 0.25,
+            ball_ratio: 3.0,
+            dead_zone_sigmas: 3.0,
+            dead_zone_px: 0.0,
+            b3: 0.0,
+        }
+    }
+}
+
+impl RobustParams {
+    /// Checks `0 < min_depth_ratio < 1`, `ball_ratio > 0`, non-negative dead zone.
+    pub fn validate(&self) -> Result<()> {
+        let ok = self.min_depth_ratio > 0.0
+            && self.min_depth_ratio < 1.0
+            && self.ball_ratio.is_finite()
+            && self.ball_ratio > 0.0
+            && self.dead_zone_sigmas.is_finite()
+            && self.dead_zone_sigmas >= 0.0
+            && self.dead_zone_px.is_finite()
+            && self.dead_zone_px >= 0.0
+            && self.b3.is_finite()
+            && self.b3 >= 0.0;
+        if ok {
+            Ok(())
+        } else {
+            Err(UvsError::Domain {
+                arg: "robust",
+                reason: "need 0 < min_depth_ratio < 1, ball_ratio > 0, dead zone >= 0, b3 >= 0",
+            })
+        }
+    }
+}
+
+/// What the law handled without stopping (cumulative control periods).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct LawEvents {
+    /// Periods with a floored depth, a damped pseudo-inverse or a zero `Q̂` (held).
+    pub regularised_steps: u64,
+    /// Periods in which the parameter projection moved θ̂.
+    pub projection_steps: u64,
+    /// Periods with the adaptation frozen (every point inside its dead zone, or a non-finite
+    /// update discarded).
+    pub adaptation_frozen_steps: u64,
+}
+
+/// Robust law, velocity-prediction error of one point (`docs/theory.md`, R6):
+/// `δ_i = Â_i [ẋ_i; 0] − ĉz_i ẏ_i`, how far the estimated depth-independent Jacobian is from
+/// predicting the observed image velocity. Because `A_i [ẋ_i; 0] = c_z,i ẏ_i` (eq. (4)),
+/// `δ_i = (Â_i − A_i)[ẋ_i; 0] − (ĉz_i − c_z,i) ẏ_i = G'_i Δθ` with `G'_i` the bracket regressor of
+/// eq. (20) at `w = ẏ_i` ([`bracket_regressor`]), and `δ_i = −Ẇ_i Δθ` (the rate of the projection
+/// error at frozen θ̂).
+pub fn velocity_prediction_error(
+    theta_hat: &Theta,
+    m34: f64,
+    x: &Vector3<f64>,
+    x_dot: &Vector3<f64>,
+    y: &Vector2<f64>,
+    y_dot: &Vector2<f64>,
+) -> Vector2<f64> {
+    let cz = depth(theta_hat, m34, x);
+    let a = super::kernels::interaction_matrix(theta_hat, m34, y);
+    let ax = a * nalgebra::Vector4::new(x_dot[0], x_dot[1], x_dot[2], 0.0);
+    ax - y_dot * cz
+}
+
+/// Robust law, dead zone: `DZ(e) = e · max(0, 1 − d/‖e‖)` (continuous; zero inside the ball of
+/// radius `d`). With `e = WΔθ + ĉz ν` (ν the image noise) and `d ≥ ĉz ‖ν‖`,
+/// `(WΔθ)ᵀ DZ(e) = (1 − d/‖e‖)₊ (‖e‖² − ĉz νᵀe) ≥ 0` (`docs/theory.md`, "The robust law", R3).
+pub fn dead_zone(e: &Vector2<f64>, d: f64) -> Vector2<f64> {
+    let r = e.norm();
+    if r <= d || r == 0.0 {
+        Vector2::zeros()
+    } else {
+        e * (1.0 - d / r)
+    }
+}
+
+/// Robust law, projection onto Ω (`docs/theory.md`, "The robust law", R2), in the Γ-metric
+/// `‖v‖²_Γ = vᵀΓv` (Γ diagonal, given as its diagonal): first onto the ball
+/// `‖θ − θ0‖_Γ ≤ radius`, then `sweeps` passes over the depth half-spaces
+/// `m̂3ᵀx_i + m34 ≥ z_min` (each an exact Γ-metric projection
+/// `θ ← θ + Γ⁻¹a (b − aᵀθ)/(aᵀΓ⁻¹a)`, `a = [0₈; x_i]`, `b = z_min − m34`). Every single projection
+/// is onto a convex set containing any θ* ∈ Ω, hence `‖P(z) − θ*‖_Γ ≤ ‖z − θ*‖_Γ` for the
+/// composition too. Returns the projected θ and whether anything moved.
+pub fn project_theta(
+    z: &Theta,
+    theta0: &Theta,
+    gamma: &Theta,
+    radius: f64,
+    x: &[Vector3<f64>],
+    m34: f64,
+    z_min: f64,
+    sweeps: usize,
+) -> (Theta, bool) {
+    let mut th = *z;
+    let mut moved = false;
+    let d = th - theta0;
+    let r2: f64 = (0..N_THETA).map(|j| gamma[j] * d[j] * d[j]).sum();
+    if r2 > radius * radius {
+        th = theta0 + d * (radius / r2.sqrt());
+        moved = true;
+    }
+    let b = z_min - m34;
+    for _ in 0..sweeps {
+        let mut any = false;
+        for xi in x {
+            let ax = th[8] * xi[0] + th[9] * xi[1] + th[10] * xi[2];
+            if ax < b {
+                let den: f64 = (0..3).map(|c| xi[c] * xi[c] / gamma[8 + c]).sum();
+                if den > 0.0 {
+                    let s = (b - ax) / den;
+                    for c in 0..3 {
+                        th[8 + c] += s * xi[c] / gamma[8 + c];
+                    }
+                    any = true;
+                }
+            }
+        }
+        moved |= any;
+        if !any {
+            break;
+        }
+    }
+    (th, moved)
 }
 
 /// Gains of eqs. (11), (32), (34), all diagonal.
@@ -231,13 +386,34 @@ pub fn nominal_references(
     pinv_cfg: &PinvConfig,
     d: &mut NominalReferences,
 ) -> Result<()> {
+    nominal_references_floored(th, m34, lambda, inp, dims, pinv_cfg, 0.0, d).map(|_| ())
+}
+
+/// [`nominal_references`] with a depth floor: `depth_floor > 0` replaces an estimated depth
+/// below it by the floor (the robust law; returns `true` if it did) instead of the error.
+#[allow(clippy::too_many_arguments)]
+pub fn nominal_references_floored(
+    th: &Theta,
+    m34: f64,
+    lambda: f64,
+    inp: &StepInput<'_>,
+    dims: Dims,
+    pinv_cfg: &PinvConfig,
+    depth_floor: f64,
+    d: &mut NominalReferences,
+) -> Result<bool> {
     let (k, n) = (dims.k(), dims.n());
+    let mut floored = false;
     d.qdot.fill(0.0);
     d.qdot.as_mut_slice()[..n].copy_from_slice(&inp.qdot[..n]);
     d.z_r.fill(0.0);
     d.h_hat.fill(0.0);
     for i in 0..k {
-        let cz = depth(th, m34, &inp.x[i]);
+        let mut cz = depth(th, m34, &inp.x[i]);
+        if depth_floor > 0.0 && !(cz >= depth_floor) {
+            cz = depth_floor;
+            floored = true;
+        }
         if cz.is_nan() || cz <= 0.0 {
             return Err(UvsError::Domain {
                 arg: "x",
@@ -266,7 +442,7 @@ pub fn nominal_references(
         d.qdot_r += null_space_projection(&d.pinv, &d.q_hat, dims, &z);
     }
     d.s_q = d.qdot - d.qdot_r;
-    Ok(())
+    Ok(floored)
 }
 
 /// Preallocated workspace and last outputs.
@@ -320,6 +496,14 @@ pub struct WangLiu {
     model: WangLiuModel,
     data: WangLiuData,
     theta_hat: Theta,
+    theta0: Theta,
+    robust: RobustParams,
+    /// `z_min` of Ω (set at the first robust step, 0 before).
+    z_min: f64,
+    noise: f64,
+    events: LawEvents,
+    /// Image velocities for the robust law's velocity-prediction term (`None`: `StepInput::y_dot`).
+    adapt_ydot: Option<[Vector2<f64>; K_MAX]>,
 }
 
 fn check_points(arg: &'static str, k: usize, v: &[Vector2<f64>]) -> Result<()> {
@@ -339,7 +523,53 @@ impl WangLiu {
             model,
             data: WangLiuData::new(),
             theta_hat: theta0,
+            theta0,
+            robust: RobustParams::default(),
+            z_min: 0.0,
+            noise: 0.0,
+            events: LawEvents::default(),
+            adapt_ydot: None,
         })
+    }
+
+    /// The image velocities (length k) the robust law's velocity-prediction term uses in the
+    /// next step (a smoother estimate than the control's: its noise enters the regressor and
+    /// the error alike, `docs/theory.md`, R6); non-finite or wrong-length input is ignored.
+    pub fn set_adaptation_velocity(&mut self, v: &[Vector2<f64>]) {
+        let k = self.model.dims.k();
+        if v.len() == k && v.iter().all(|p| p.iter().all(|c| c.is_finite())) {
+            let mut a = [Vector2::zeros(); K_MAX];
+            a[..k].copy_from_slice(v);
+            self.adapt_ydot = Some(a);
+        }
+    }
+
+    /// Sets the robust law's parameters (validated).
+    pub fn set_robust(&mut self, p: RobustParams) -> Result<()> {
+        p.validate()?;
+        self.robust = p;
+        Ok(())
+    }
+    /// The robust law's parameters.
+    pub fn robust(&self) -> &RobustParams {
+        &self.robust
+    }
+    /// The measured image noise σ̂ (px per coordinate) the dead zone is sized from; negative
+    /// or non-finite values count as 0.
+    pub fn set_noise_level(&mut self, sigma: f64) {
+        self.noise = if sigma.is_finite() {
+            sigma.max(0.0)
+        } else {
+            0.0
+        };
+    }
+    /// What the law handled without stopping so far.
+    pub fn events(&self) -> &LawEvents {
+        &self.events
+    }
+    /// `z_min` of the robust law's parameter set (0 before its first step).
+    pub fn min_depth(&self) -> f64 {
+        self.z_min
     }
 
     /// The model.
@@ -377,6 +607,9 @@ impl WangLiu {
         check_finite("qdot", inp.qdot)?;
 
         let th = self.theta_hat;
+        if self.model.law == AdaptiveLaw::Robust {
+            return self.step_robust(inp, dt);
+        }
         let d = &mut self.data;
         nominal_references(&th, m34, g.lambda, inp, dims, &self.model.pinv, &mut d.r)?;
         for i in 0..k {
@@ -418,7 +651,7 @@ impl WangLiu {
             let xdot = inp.jacobians[i] * d.r.qdot;
             let vel = match self.model.law {
                 AdaptiveLaw::Implementable => inp.y_dot[i],
-                AdaptiveLaw::Printed => d.r.ydot_r[i],
+                AdaptiveLaw::Printed | AdaptiveLaw::Robust => d.r.ydot_r[i],
             };
             let gi = bracket_regressor(&xdot, &inp.x[i], &inp.y[i], &vel);
             let wi = Vector2::new(w[2 * i], w[2 * i + 1]);
@@ -446,6 +679,136 @@ impl WangLiu {
         d.prev_qdot_r = d.r.qdot_r;
         d.has_prev = true;
         self.theta_hat = next;
+        Ok(())
+    }
+
+    /// [`AdaptiveLaw::Robust`], one period (inputs validated by `step`): eqs. (11)–(17) with the
+    /// depth floor `z_min/2`, the damped pseudo-inverse (a zero `Q̂` gives `q̇_r = 0` and
+    /// `τ_img = −K1 q̇`), eq. (28), the dead zone, the rate without the `ẏ` regressor and the
+    /// projection onto Ω. Never errors on the hot path; counts in [`LawEvents`].
+    fn step_robust(&mut self, inp: &StepInput<'_>, dt: f64) -> Result<()> {
+        let dims = self.model.dims;
+        let (k, n) = (dims.k(), dims.n());
+        let m34 = self.model.m34;
+        let g = self.model.gains;
+        let th = self.theta_hat;
+        if self.z_min <= 0.0 {
+            let zr = inp.x[..k]
+                .iter()
+                .map(|x| depth(&th, m34, x))
+                .fold(f64::INFINITY, f64::min);
+            let zr = if zr.is_finite() && zr > 0.0 {
+                zr
+            } else {
+                m34.abs()
+            };
+            self.z_min = self.robust.min_depth_ratio * zr;
+        }
+        let floor = 0.5 * self.z_min;
+        let d = &mut self.data;
+        let mut regularised = false;
+        match nominal_references_floored(
+            &th,
+            m34,
+            g.lambda,
+            inp,
+            dims,
+            &self.model.pinv,
+            floor,
+            &mut d.r,
+        ) {
+            Ok(floored) => regularised |= floored || d.r.pinv.damping() > 0.0,
+            Err(_) => {
+                // Zero or non-finite Q̂ (degenerate Jacobians): no image direction to servo.
+                regularised = true;
+                d.r.qdot_r.fill(0.0);
+                d.r.qdot.fill(0.0);
+                d.r.qdot.as_mut_slice()[..n].copy_from_slice(&inp.qdot[..n]);
+                d.r.s_q = d.r.qdot;
+                d.r.h_hat.fill(0.0);
+                d.r.q_hat.fill(0.0);
+            }
+        }
+        let mut w_b1_e = Theta::zeros();
+        if self.robust.b3 > 0.0 && !regularised {
+            let b3 = self.robust.b3;
+            for i in 0..k {
+                let v = self.adapt_ydot.map_or(inp.y_dot[i], |a| a[i]);
+                let xdot = inp.jacobians[i] * d.r.qdot;
+                let delta = velocity_prediction_error(&th, m34, &inp.x[i], &xdot, &inp.y[i], &v);
+                let gi = bracket_regressor(&xdot, &inp.x[i], &inp.y[i], &v);
+                w_b1_e += gi.transpose() * (delta * b3);
+            }
+        }
+        let sig = self.robust.dead_zone_px
+            + self.robust.dead_zone_sigmas * self.noise * std::f64::consts::SQRT_2;
+        let mut all_dead = true;
+        for i in 0..k {
+            d.e[i] = projection_error(&th, m34, &inp.x[i], &inp.y[i]);
+            let ez = dead_zone(&d.e[i], d.r.depth_hat[i].max(floor) * sig);
+            all_dead &= ez == Vector2::zeros();
+            w_b1_e += projection_error_term(&inp.x[i], &inp.y[i], &ez, &g.b1);
+        }
+        let mut qddot_r = JointVector::zeros();
+        if d.has_prev {
+            let tau = self.model.qddot_r_tau;
+            for j in 0..n {
+                qddot_r[j] = (tau * d.qddot_r[j] + (d.r.qdot_r[j] - d.prev_qdot_r[j])) / (tau + dt);
+            }
+        }
+        d.p = singularity_measure(&th);
+        d.grad_u = potential_gradient(&self.model.potential, &th);
+        d.grad_u_norm = d.grad_u.norm();
+        d.tau_img = image_feedback_torque(
+            &d.r.q_hat,
+            &d.r.h_hat,
+            &d.r.s_q,
+            &g.k1,
+            g.k2,
+            g.k3,
+            d.grad_u_norm,
+            dims,
+        );
+        let sq2 = d.r.s_q.norm_squared();
+        let zero = Theta::zeros();
+        d.theta_rate = adaptive_rate(&g.gamma, &g.b2, &zero, &zero, &w_b1_e, sq2, &d.grad_u);
+        let next = th + d.theta_rate * dt;
+        let ok = next.iter().all(|v| v.is_finite())
+            && qddot_r.iter().all(|v| v.is_finite())
+            && d.tau_img.iter().all(|v| v.is_finite());
+        if !ok {
+            d.theta_rate.fill(0.0);
+            d.tau_img.fill(0.0);
+            for j in 0..n {
+                d.tau_img[j] = -g.k1[j] * inp.qdot[j];
+            }
+            self.events.adaptation_frozen_steps += 1;
+            self.events.regularised_steps += u64::from(regularised);
+            return Ok(());
+        }
+        let radius = self.robust.ball_ratio * {
+            let r2: f64 = (0..N_THETA)
+                .map(|j| g.gamma[j] * self.theta0[j] * self.theta0[j])
+                .sum();
+            r2.sqrt()
+        };
+        let (proj, moved) = project_theta(
+            &next,
+            &self.theta0,
+            &g.gamma,
+            radius,
+            &inp.x[..k],
+            m34,
+            self.z_min,
+            4,
+        );
+        self.events.regularised_steps += u64::from(regularised);
+        self.events.projection_steps += u64::from(moved);
+        self.events.adaptation_frozen_steps += u64::from(all_dead && d.grad_u_norm == 0.0);
+        d.qddot_r = qddot_r;
+        d.prev_qdot_r = d.r.qdot_r;
+        d.has_prev = true;
+        self.theta_hat = proj;
         Ok(())
     }
 

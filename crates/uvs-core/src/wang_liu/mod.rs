@@ -28,18 +28,23 @@ pub mod potential;
 pub mod velocity;
 
 #[cfg(test)]
+mod robust_tests;
+#[cfg(test)]
 mod sim_tests;
 #[cfg(test)]
 mod tests;
 
 pub use controller::{
-    nominal_references, null_space_projection, AdaptiveLaw, NominalReferences, StepInput, WangLiu,
-    WangLiuData, WangLiuGains, WangLiuModel,
+    dead_zone, nominal_references, nominal_references_floored, null_space_projection,
+    project_theta, velocity_prediction_error, AdaptiveLaw, LawEvents, NominalReferences,
+    RobustParams, StepInput, WangLiu, WangLiuData, WangLiuGains, WangLiuModel,
 };
 pub use kernels::*;
 pub use pinv::{Pinv, PinvConfig};
 pub use potential::PotentialParams;
-pub use velocity::{AlphaBetaConfig, ImagePointTracker, ImageVelocityEstimator};
+pub use velocity::{
+    AlphaBetaConfig, GateOutcome, ImagePointTracker, ImageVelocityEstimator, InnovationGate,
+};
 
 use nalgebra::{SMatrix, SVector};
 

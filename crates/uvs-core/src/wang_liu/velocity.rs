@@ -102,7 +102,13 @@ pub struct ImagePointTracker {
     a: Vector2<f64>,
     t: f64,
     count: u32,
+    /// Running mean of the squared innovation per coordinate, `E[r²]/2` of the 2-vector
+    /// (exponential window of [`INNOVATION_WINDOW`] frames, from the fourth sample on).
+    r2: f64,
 }
+
+/// Frames of the exponential window of the innovation statistics.
+pub const INNOVATION_WINDOW: f64 = 200.0;
 
 impl ImagePointTracker {
     /// Incorporates the sample `y` captured at time `t` (must increase strictly).
@@ -116,6 +122,7 @@ impl ImagePointTracker {
                 a: Vector2::zeros(),
                 t,
                 count: 1,
+                r2: 0.0,
             };
             return Ok(());
         }
@@ -133,6 +140,7 @@ impl ImagePointTracker {
                 a: Vector2::zeros(),
                 t,
                 count: 1,
+                r2: self.r2,
             };
             return Ok(());
         }
@@ -151,6 +159,8 @@ impl ImagePointTracker {
             self.y = pred + r * cfg.alpha;
             self.v = vpred + r * (cfg.beta / dt);
             self.a += r * (2.0 * cfg.gamma / (dt * dt));
+            let w = 1.0 / INNOVATION_WINDOW.min(f64::from(self.count - 2));
+            self.r2 += w * (0.5 * r.norm_squared() - self.r2);
         }
         self.t = t;
         self.count = self.count.saturating_add(1);
@@ -183,6 +193,68 @@ impl ImagePointTracker {
     pub fn samples(&self) -> u32 {
         self.count
     }
+
+    /// The innovation `y − ŷ⁻` a sample `y` captured at `t` would have (`None` before the
+    /// tracker has its velocity and acceleration, i.e. fewer than three samples, or when `t`
+    /// does not follow the last capture within `max_gap`).
+    pub fn innovation(
+        &self,
+        cfg: &AlphaBetaConfig,
+        t: f64,
+        y: &Vector2<f64>,
+    ) -> Option<Vector2<f64>> {
+        let dt = t - self.t;
+        if self.count < 3 || !(dt > 0.0 && dt <= cfg.max_gap) {
+            return None;
+        }
+        Some(y - (self.y + self.v * dt + self.a * (0.5 * dt * dt)))
+    }
+
+    /// RMS innovation per coordinate (px), the tracker's measured noise level: for white
+    /// measurement noise of standard deviation σ the innovation variance is σ² plus the
+    /// variance of the one-frame prediction, so this bounds σ from above; 0 before four samples.
+    pub fn innovation_rms(&self) -> f64 {
+        self.r2.max(0.0).sqrt()
+    }
+}
+
+/// The innovation gate of [`ImageVelocityEstimator::update_gated`]: a frame is an outlier when
+/// a point's innovation exceeds `px + sigmas · σ̂` (σ̂ the tracker's RMS innovation); after
+/// `max_rejects` consecutive outlier frames the next one is accepted and restarts the trackers
+/// (the image really moved: a real jump is not rejected for ever).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct InnovationGate {
+    /// Fixed part of the threshold (px).
+    pub px: f64,
+    /// Noise-relative part (multiples of the RMS innovation).
+    pub sigmas: f64,
+    /// Consecutive rejections after which the frame is accepted as a restart.
+    pub max_rejects: u32,
+}
+
+impl InnovationGate {
+    /// Checks non-negative, finite thresholds.
+    pub fn validate(&self) -> Result<()> {
+        if self.px.is_finite() && self.px > 0.0 && self.sigmas.is_finite() && self.sigmas >= 0.0 {
+            Ok(())
+        } else {
+            Err(UvsError::Domain {
+                arg: "gate",
+                reason: "need px > 0 and sigmas >= 0 (finite)",
+            })
+        }
+    }
+}
+
+/// What [`ImageVelocityEstimator::update_gated`] did with a frame.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum GateOutcome {
+    /// Incorporated.
+    Accepted,
+    /// Rejected as an outlier (trackers unchanged).
+    Outlier,
+    /// Accepted after `max_rejects` consecutive outliers: the trackers restarted from it.
+    Restarted,
 }
 
 /// Trackers for `k ≤ K_MAX` points sharing one configuration.
@@ -191,6 +263,7 @@ pub struct ImageVelocityEstimator {
     cfg: AlphaBetaConfig,
     k: usize,
     trackers: [ImagePointTracker; K_MAX],
+    rejects: u32,
 }
 
 impl ImageVelocityEstimator {
@@ -207,7 +280,66 @@ impl ImageVelocityEstimator {
             cfg,
             k,
             trackers: [ImagePointTracker::default(); K_MAX],
+            rejects: 0,
         })
+    }
+
+    /// [`Self::update`] behind the innovation gate: the frame is rejected (nothing changes) if
+    /// any point's innovation exceeds `gate.px + gate.sigmas · σ̂_i`; after `gate.max_rejects`
+    /// consecutive rejections the frame restarts the trackers instead. Errors as `update`.
+    pub fn update_gated(
+        &mut self,
+        t: f64,
+        y: &[Vector2<f64>],
+        gate: &InnovationGate,
+    ) -> Result<GateOutcome> {
+        check_len("y", self.k, y.len())?;
+        for yi in y {
+            check_finite("y", yi.as_slice())?;
+        }
+        let outlier = (0..self.k).any(|i| {
+            let tr = &self.trackers[i];
+            tr.innovation(&self.cfg, t, &y[i]).is_some_and(|r| {
+                r.norm() > gate.px + gate.sigmas * tr.innovation_rms() * std::f64::consts::SQRT_2
+            })
+        });
+        if !outlier {
+            self.update(t, y)?;
+            self.rejects = 0;
+            return Ok(GateOutcome::Accepted);
+        }
+        if self.rejects < gate.max_rejects {
+            self.rejects += 1;
+            return Ok(GateOutcome::Outlier);
+        }
+        check_finite("t", &[t])?;
+        for (tr, yi) in self.trackers.iter_mut().zip(y.iter()) {
+            let r2 = tr.r2;
+            *tr = ImagePointTracker {
+                y: *yi,
+                v: Vector2::zeros(),
+                a: Vector2::zeros(),
+                t,
+                count: 1,
+                r2,
+            };
+        }
+        self.rejects = 0;
+        Ok(GateOutcome::Restarted)
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &AlphaBetaConfig {
+        &self.cfg
+    }
+
+    /// The largest RMS innovation of the `k` trackers (px per coordinate): the measured image
+    /// noise level the dead zone of the robust law is sized from.
+    pub fn noise_level(&self) -> f64 {
+        self.trackers[..self.k]
+            .iter()
+            .map(ImagePointTracker::innovation_rms)
+            .fold(0.0, f64::max)
     }
 
     /// A camera sample of all `k` points captured at `t`. Atomic: on error nothing changes.

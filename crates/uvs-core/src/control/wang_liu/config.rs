@@ -11,8 +11,8 @@ use crate::error::{Result, UvsError};
 use crate::sim::camera::PinholeCamera;
 use crate::wang_liu::{
     m_from_theta, potential::singularity_measure, regressor_w, theta_from_m, AdaptiveLaw,
-    AlphaBetaConfig, Dims, ImageVelocityEstimator, JointVector, PinvConfig, PotentialParams, Theta,
-    WangLiu, WangLiuGains, WangLiuModel, N_THETA,
+    AlphaBetaConfig, Dims, ImageVelocityEstimator, InnovationGate, JointVector, PinvConfig,
+    PotentialParams, RobustParams, Theta, WangLiu, WangLiuGains, WangLiuModel, N_THETA,
 };
 use nalgebra::{Matrix3, Matrix3x4, Rotation3, Vector2, Vector3};
 use serde::{Deserialize, Serialize};
@@ -29,7 +29,31 @@ fn default_timeout() -> f64 {
     0.1
 }
 fn default_law() -> String {
-    "implementable".to_string()
+    "robust".to_string()
+}
+fn default_min_depth_ratio() -> f64 {
+    RobustParams::default().min_depth_ratio
+}
+fn default_ball_ratio() -> f64 {
+    RobustParams::default().ball_ratio
+}
+fn default_dead_zone_sigmas() -> f64 {
+    RobustParams::default().dead_zone_sigmas
+}
+fn default_adapt_xi() -> f64 {
+    0.9
+}
+fn default_gate_px() -> f64 {
+    15.0
+}
+fn default_gate_sigmas() -> f64 {
+    6.0
+}
+fn default_gate_max_rejects() -> u32 {
+    12
+}
+fn default_hold_gain() -> f64 {
+    2.0
 }
 fn default_xi() -> f64 {
     0.6
@@ -57,9 +81,42 @@ pub struct WangLiuConfig {
     /// K4 of eq. (33) (scalar times identity).
     pub k4: f64,
     pub qddot_r_tau: f64,
-    /// `"implementable"` or `"printed"` form of eq. (32).
+    /// Form of eq. (32): `"robust"` (default; `docs/theory.md`, "The robust law"),
+    /// `"implementable"` (exact V̇ of (43) with the measured ẏ in the regressor) or `"printed"`
+    /// (the seed's (32) with estimated depths; no Lyapunov argument, erratum WL-E6).
     #[serde(default = "default_law")]
     pub law: String,
+    /// Robust law: `z_min` of the depth half-spaces as a fraction of the first estimated depth.
+    #[serde(default = "default_min_depth_ratio")]
+    pub min_depth_ratio: f64,
+    /// Robust law: radius of the Γ-ball around θ̂(0), as a multiple of `‖θ̂(0)‖_Γ`.
+    #[serde(default = "default_ball_ratio")]
+    pub ball_ratio: f64,
+    /// Robust law: dead zone of the projection error in multiples of the measured noise.
+    #[serde(default = "default_dead_zone_sigmas")]
+    pub dead_zone_sigmas: f64,
+    /// Robust law: fixed part of the dead zone (px).
+    #[serde(default)]
+    pub dead_zone_px: f64,
+    /// Robust law: gain B3 of the velocity-prediction term (0 disables it).
+    #[serde(default)]
+    pub b3: f64,
+    /// Robust law: discount ξ of the smoother α–β–γ tracker whose velocities feed the
+    /// velocity-prediction term.
+    #[serde(default = "default_adapt_xi")]
+    pub adapt_velocity_xi: f64,
+    /// Innovation gate (robust law): a frame whose point moved more than `gate_px +
+    /// gate_sigmas·σ̂` from the tracker's prediction is an outlier; `gate_max_rejects`
+    /// consecutive outliers restart the trackers.
+    #[serde(default = "default_gate_px")]
+    pub gate_px: f64,
+    #[serde(default = "default_gate_sigmas")]
+    pub gate_sigmas: f64,
+    #[serde(default = "default_gate_max_rejects")]
+    pub gate_max_rejects: u32,
+    /// Joint stiffness (1/s) of the hold without vision: `τ = ĝ − K1(q̇ + k_h(q − q_hold))`.
+    #[serde(default = "default_hold_gain")]
+    pub hold_gain: f64,
     /// Image-velocity tracker memory ξ of the fading-memory α–β filter.
     #[serde(default = "default_xi")]
     pub velocity_xi: f64,
@@ -75,9 +132,22 @@ fn validate(c: &WangLiuConfig) -> Result<()> {
     if !matches!(c.points, 1 | 4) {
         return bad("points must be 1 or 4");
     }
-    if !matches!(c.law.as_str(), "implementable" | "printed") {
-        return bad("law must be \"implementable\" or \"printed\"");
+    if !matches!(c.law.as_str(), "robust" | "implementable" | "printed") {
+        return bad("law must be \"robust\", \"implementable\" or \"printed\"");
     }
+    if !(c.hold_gain.is_finite() && c.hold_gain >= 0.0) {
+        return bad("hold_gain must be non-negative");
+    }
+    if !(c.gate_px.is_finite()
+        && c.gate_px > 0.0
+        && c.gate_sigmas.is_finite()
+        && c.gate_sigmas >= 0.0)
+    {
+        return bad("gate_px must be positive and gate_sigmas non-negative");
+    }
+    robust_params(c)
+        .validate()
+        .map_err(|e| UvsError::Model(format!("scenario: controller: {e}")))?;
     if c.k1.is_empty() || c.k1.len() > crate::wang_liu::N_MAX {
         return bad("k1 must hold one gain per active joint (or one for all)");
     }
@@ -85,6 +155,16 @@ fn validate(c: &WangLiuConfig) -> Result<()> {
         return bad("null_space_gain must be non-negative");
     }
     Ok(())
+}
+
+fn robust_params(c: &WangLiuConfig) -> RobustParams {
+    RobustParams {
+        min_depth_ratio: c.min_depth_ratio,
+        ball_ratio: c.ball_ratio,
+        dead_zone_sigmas: c.dead_zone_sigmas,
+        dead_zone_px: c.dead_zone_px,
+        b3: c.b3,
+    }
 }
 
 fn normalize(t: &toml::Table) -> Result<toml::Table> {
@@ -196,10 +276,20 @@ fn build(ctx: &BuildContext<'_>, table: &toml::Table) -> Result<Box<dyn Servo>> 
             scale[j] += w[(0, j)].powi(2) + w[(1, j)].powi(2);
         }
     }
-    let law = if g.law == "printed" {
-        AdaptiveLaw::Printed
+    let law = match g.law.as_str() {
+        "printed" => AdaptiveLaw::Printed,
+        "implementable" => AdaptiveLaw::Implementable,
+        _ => AdaptiveLaw::Robust,
+    };
+    // The robust law regularises instead of erroring: the damped pseudo-inverse all the way
+    // down (only a zero Q̂ is left, and it is held).
+    let pinv = if law == AdaptiveLaw::Robust {
+        PinvConfig {
+            singular_tol: 0.0,
+            ..PinvConfig::default()
+        }
     } else {
-        AdaptiveLaw::Implementable
+        PinvConfig::default()
     };
     let k1 = joint_gains("k1", &g.k1, n)?;
     let wl_model = WangLiuModel {
@@ -215,11 +305,12 @@ fn build(ctx: &BuildContext<'_>, table: &toml::Table) -> Result<Box<dyn Servo>> 
             b2: Theta::repeat(g.b2),
         },
         potential: PotentialParams::relative_to(singularity_measure(&theta0))?,
-        pinv: PinvConfig::default(),
+        pinv,
         qddot_r_tau: g.qddot_r_tau,
         law,
     };
-    let wl = WangLiu::new(wl_model, theta0)?;
+    let mut wl = WangLiu::new(wl_model, theta0)?;
+    wl.set_robust(robust_params(&g))?;
     let vel = ImageVelocityEstimator::new(
         AlphaBetaConfig::fading_memory(g.velocity_xi, g.sample_timeout, g.sample_timeout),
         k,
@@ -239,6 +330,19 @@ fn build(ctx: &BuildContext<'_>, table: &toml::Table) -> Result<Box<dyn Servo>> 
         vel,
         null_space,
     )?;
+    let mut ctl = ctl;
+    if law == AdaptiveLaw::Robust {
+        ctl.set_gate(InnovationGate {
+            px: g.gate_px,
+            sigmas: g.gate_sigmas,
+            max_rejects: g.gate_max_rejects,
+        })?;
+        ctl.set_hold_gain(g.hold_gain)?;
+        ctl.set_adaptation_estimator(ImageVelocityEstimator::new(
+            AlphaBetaConfig::fading_memory(g.adapt_velocity_xi, g.sample_timeout, g.sample_timeout),
+            k,
+        )?);
+    }
     Ok(Box::new(WangLiuServo {
         ctl,
         theta_true,
@@ -310,6 +414,7 @@ impl Servo for WangLiuServo {
         tau.copy_from_slice(&out.as_slice()[..n]);
         self.q[..n].copy_from_slice(q);
         self.refs.report(&mut self.tel);
+        self.tel.events = self.ctl.events();
         Ok(())
     }
 
@@ -324,6 +429,7 @@ impl Servo for WangLiuServo {
             .ctl
             .lyapunov(&q[..n], &self.theta_true, &self.phi_true)
             .unwrap_or(f64::NAN);
+        self.tel.lyapunov_terms = self.ctl.lyapunov_terms();
         let st = self.ctl.status();
         self.tel.vision_ok = st.vision_ok;
         self.tel.saturated = st.saturated;

@@ -11,11 +11,12 @@
 pub mod config;
 
 use super::{saturate_slice, ChainRegressor, LinkPoints, NullSpaceTask};
+use crate::control::servo::Events;
 use crate::dynamics::{self, Model};
 use crate::error::{check_finite, check_len, Result, UvsError};
 use crate::wang_liu::{
-    lyapunov_v, ImageVelocityEstimator, JointVector, PointJacobian, StepInput, Theta, WangLiu,
-    K_MAX, N_MAX,
+    lyapunov_v, GateOutcome, ImageVelocityEstimator, InnovationGate, JointVector, PointJacobian,
+    StepInput, Theta, WangLiu, K_MAX, N_MAX,
 };
 use nalgebra::{Vector2, Vector3};
 
@@ -47,6 +48,18 @@ pub struct WangLiuController {
     timeout: f64,
     velocity: ImageVelocityEstimator,
     status: WangLiuStatus,
+    /// Innovation gate on the camera frames (`None`: every frame is used).
+    gate: Option<InnovationGate>,
+    /// Joint stiffness of the hold (1/s): `τ = ĝ(q) − K1 (q̇ + k_h (q − q_hold))`.
+    hold_gain: f64,
+    q_hold: JointVector,
+    holding: bool,
+    events: Events,
+    /// `[½s_qᵀHs_q, ½ΔθᵀΓΔθ, ½ΔφᵀK4Δφ, ½‖θ̂_k − θ̂_{k−1}‖²_Γ]` of the last `lyapunov` call.
+    v_terms: [f64; 4],
+    prev_theta: Theta,
+    /// The smoother trackers of the robust law's velocity-prediction term.
+    adapt_velocity: Option<ImageVelocityEstimator>,
 }
 
 impl WangLiuController {
@@ -116,7 +129,56 @@ impl WangLiuController {
                 saturated: false,
                 sample_time: f64::NEG_INFINITY,
             },
+            gate: None,
+            hold_gain: 0.0,
+            q_hold: JointVector::zeros(),
+            holding: false,
+            events: Events::default(),
+            v_terms: [0.0; 4],
+            prev_theta: Theta::zeros(),
+            adapt_velocity: None,
         })
+    }
+
+    /// Smoother trackers fed with the same (gated) frames, whose velocities the robust law's
+    /// velocity-prediction term uses.
+    pub fn set_adaptation_estimator(&mut self, est: ImageVelocityEstimator) {
+        self.adapt_velocity = Some(est);
+    }
+
+    /// Enables the innovation gate on the camera frames (outliers counted in
+    /// `Events::frames_outlier`).
+    pub fn set_gate(&mut self, gate: InnovationGate) -> Result<()> {
+        gate.validate()?;
+        self.gate = Some(gate);
+        Ok(())
+    }
+    /// The joint stiffness `k_h ≥ 0` (1/s) of the hold without vision (0: damping only).
+    pub fn set_hold_gain(&mut self, k_h: f64) -> Result<()> {
+        if !(k_h.is_finite() && k_h >= 0.0) {
+            return Err(UvsError::Domain {
+                arg: "hold_gain",
+                reason: "must be non-negative",
+            });
+        }
+        self.hold_gain = k_h;
+        Ok(())
+    }
+    /// What the controller handled without stopping: its own counts (frames, hold) and the
+    /// kinematic law's (regularised, projection, frozen adaptation).
+    pub fn events(&self) -> Events {
+        let l = self.wl.events();
+        let mut e = self.events;
+        e.regularised_steps += l.regularised_steps;
+        e.projection_steps += l.projection_steps;
+        e.adaptation_frozen_steps += l.adaptation_frozen_steps;
+        e
+    }
+    /// The terms of V (38) at the last [`Self::lyapunov`] call: `[½s_qᵀH s_q, ½ΔθᵀΓΔθ,
+    /// ½ΔφᵀK4Δφ]`, and `½‖θ̂ − θ̂_prev‖²_Γ` for the θ̂ of the previous call (the second-order
+    /// term of the explicit Euler step, `docs/theory.md`, R5).
+    pub fn lyapunov_terms(&self) -> [f64; 4] {
+        self.v_terms
     }
 
     pub fn kinematic(&self) -> &WangLiu {
@@ -140,11 +202,38 @@ impl WangLiuController {
             *d = a - b;
         }
         let dtheta = self.wl.theta_hat() - theta_true;
+        let gamma = self.wl.model().gains.gamma;
+        let v_joint = lyapunov_v(
+            &h[..n * n],
+            self.wl.s_q(),
+            &Theta::zeros(),
+            &gamma,
+            &[],
+            &[],
+        )?;
+        let v_cam = 0.5
+            * (0..dtheta.len())
+                .map(|j| gamma[j] * dtheta[j] * dtheta[j])
+                .sum::<f64>();
+        let v_dyn = 0.5
+            * self
+                .dphi
+                .iter()
+                .zip(self.k4v.iter())
+                .map(|(d, k)| k * d * d)
+                .sum::<f64>();
+        let step = self.wl.theta_hat() - self.prev_theta;
+        let v_step = 0.5
+            * (0..step.len())
+                .map(|j| gamma[j] * step[j] * step[j])
+                .sum::<f64>();
+        self.prev_theta = *self.wl.theta_hat();
+        self.v_terms = [v_joint, v_cam, v_dyn, v_step];
         lyapunov_v(
             &h[..n * n],
             self.wl.s_q(),
             &dtheta,
-            &self.wl.model().gains.gamma,
+            &gamma,
             &self.dphi,
             &self.k4v,
         )
@@ -186,8 +275,25 @@ impl WangLiuController {
         let k = self.k;
         if let Some((ts, pts)) = sample {
             check_len("sample", k, pts.len())?;
-            self.velocity.update(ts, pts)?;
-            self.status.sample_time = ts;
+            let outcome = match &self.gate {
+                Some(g) => self.velocity.update_gated(ts, pts, g)?,
+                None => {
+                    self.velocity.update(ts, pts)?;
+                    GateOutcome::Accepted
+                }
+            };
+            if outcome == GateOutcome::Outlier {
+                self.events.frames_outlier += 1;
+            } else {
+                self.status.sample_time = ts;
+                if let Some(av) = &mut self.adapt_velocity {
+                    if outcome == GateOutcome::Restarted {
+                        *av = ImageVelocityEstimator::new(*av.config(), k)?;
+                    }
+                    av.update(ts, pts)?;
+                }
+            }
+            self.wl.set_noise_level(self.velocity.noise_level());
         }
         let fresh = t - self.status.sample_time <= self.timeout;
         let mut y = [Vector2::zeros(); K_MAX];
@@ -198,6 +304,9 @@ impl WangLiuController {
                 .estimate(t, &mut y[..k], &mut ydot[..k])
                 .is_ok();
         let mut tau = JointVector::zeros();
+        if vision_ok && self.holding {
+            self.holding = false;
+        }
         if vision_ok {
             let mut x = [Vector3::zeros(); K_MAX];
             let mut jacs = [PointJacobian::zeros(); K_MAX];
@@ -216,6 +325,13 @@ impl WangLiuController {
                 yd_dot,
                 qdot_null: self.null_space.as_ref().map(|_| &q_null.as_slice()[..n]),
             };
+            if let Some(av) = &self.adapt_velocity {
+                let mut ya = [Vector2::zeros(); K_MAX];
+                let mut va = [Vector2::zeros(); K_MAX];
+                if av.estimate(t, &mut ya[..k], &mut va[..k]).is_ok() {
+                    self.wl.set_adaptation_velocity(&va[..k]);
+                }
+            }
             self.wl.step(&inp, dt)?;
             let mut f_phi = JointVector::zeros();
             self.regressor.torque_and_gradient(
@@ -228,13 +344,32 @@ impl WangLiuController {
                 &mut f_phi.as_mut_slice()[..n],
                 &mut self.grad,
             )?;
+            let finite =
+                f_phi.iter().all(|v| v.is_finite()) && self.grad.iter().all(|v| v.is_finite());
+            if !finite && self.gate.is_some() {
+                // Robust law: a non-finite dynamics term is dropped for this period (image
+                // feedback and damping only) and φ̂ is not updated.
+                f_phi.fill(0.0);
+                self.events.regularised_steps += 1;
+            }
             self.wl
                 .torque(&f_phi.as_slice()[..n], &mut tau.as_mut_slice()[..n])?;
-            for (p, g) in self.phi_hat.iter_mut().zip(self.grad.iter()) {
-                *p -= dt * g / self.k4;
+            if finite {
+                for (p, g) in self.phi_hat.iter_mut().zip(self.grad.iter()) {
+                    *p -= dt * g / self.k4;
+                }
             }
         } else {
-            // Hold: τ = F(q, q̇, 0, 0) φ̂ − K1 q̇ (gravity and Coriolis compensation plus damping).
+            // Hold (adaptation frozen): τ = F(q, q̇, 0, 0) φ̂ − K1 (q̇ + k_h (q − q_hold)), the
+            // estimated gravity plus damping and a joint spring to where vision was lost.
+            if !self.holding {
+                self.holding = true;
+                self.q_hold.as_mut_slice()[..n].copy_from_slice(q);
+                if self.status.sample_time.is_finite() {
+                    self.events.vision_lost += 1;
+                }
+            }
+            self.events.hold_steps += 1;
             let zero = [0.0; N_MAX];
             let mut f_phi = JointVector::zeros();
             self.regressor.torque_and_gradient(
@@ -248,7 +383,7 @@ impl WangLiuController {
                 &mut self.grad,
             )?;
             for j in 0..n {
-                tau[j] = f_phi[j] - self.k1[j] * dq[j];
+                tau[j] = f_phi[j] - self.k1[j] * (dq[j] + self.hold_gain * (q[j] - self.q_hold[j]));
             }
         }
         if tau.iter().any(|v| !v.is_finite()) {

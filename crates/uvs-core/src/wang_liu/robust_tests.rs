@@ -1,0 +1,350 @@
+//! Tests of the robust law's identities (`docs/theory.md`, "The robust law", R1–R5).
+
+use nalgebra::{Vector2, Vector3};
+
+use super::tests::{random_scene, Rng};
+use super::*;
+
+fn random_gamma(rng: &mut Rng) -> Theta {
+    Theta::from_fn(|_, _| 10f64.powf(rng.uniform(-3.0, 3.0)))
+}
+
+fn gnorm2(v: &Theta, g: &Theta) -> f64 {
+    (0..N_THETA).map(|j| g[j] * v[j] * v[j]).sum()
+}
+
+/// R2: each single Γ-metric projection satisfies the variational inequality
+/// `(θ* − P z)ᵀ Γ (z − P z) ≤ 0` for every θ* in its set, and the composed projection onto Ω
+/// never moves away from any θ* ∈ Ω: `‖P z − θ*‖_Γ ≤ ‖z − θ*‖_Γ` — so, with `z` the Euler step,
+/// the projection can only lower `½ΔθᵀΓΔθ`. Random Γ, sets, θ*, z.
+#[test]
+fn projection_onto_omega_is_nonexpansive_towards_every_admissible_theta() {
+    let mut rng = Rng(101);
+    let mut moved_count = 0;
+    for trial in 0..2000 {
+        let k = rng.int(1, 4);
+        let gamma = random_gamma(&mut rng);
+        let m34 = rng.uniform(0.5, 3.0);
+        let theta0 = Theta::from_fn(|_, _| rng.uniform(-2.0, 2.0));
+        let x: Vec<Vector3<f64>> = (0..k).map(|_| rng.vec3(1.0)).collect();
+        let depth0 = x
+            .iter()
+            .map(|xi| theta0[8] * xi[0] + theta0[9] * xi[1] + theta0[10] * xi[2] + m34)
+            .fold(f64::INFINITY, f64::min);
+        let z_min = depth0 - rng.uniform(0.01, 1.0);
+        let radius = rng.uniform(0.5, 5.0) * gnorm2(&theta0, &gamma).sqrt().max(1e-3);
+        // An admissible θ* near θ0 (θ0 is strictly inside Ω).
+        let mut star = None;
+        for _ in 0..100 {
+            let mut c = theta0;
+            let f = rng.uniform(0.0, 0.2);
+            for j in 0..N_THETA {
+                c[j] += rng.uniform(-1.0, 1.0) * f * radius / gamma[j].sqrt() / 4.0;
+            }
+            let in_ball = gnorm2(&(c - theta0), &gamma) <= radius * radius;
+            let in_half = x
+                .iter()
+                .all(|xi| c[8] * xi[0] + c[9] * xi[1] + c[10] * xi[2] + m34 >= z_min);
+            if in_ball && in_half {
+                star = Some(c);
+                break;
+            }
+        }
+        let Some(star) = star else { continue };
+        let mut z = star;
+        for j in 0..N_THETA {
+            z[j] += rng.uniform(-3.0, 3.0) * radius / gamma[j].sqrt();
+        }
+        let (p, moved) = project_theta(&z, &theta0, &gamma, radius, &x, m34, z_min, 4);
+        moved_count += usize::from(moved);
+        let before = gnorm2(&(z - star), &gamma);
+        let after = gnorm2(&(p - star), &gamma);
+        assert!(
+            after <= before * (1.0 + 1e-12) + 1e-12,
+            "trial {trial}: {after} > {before}"
+        );
+        // The single half-space projection: variational inequality.
+        let (p1, _) = project_theta(&z, &theta0, &gamma, f64::INFINITY, &x[..1], m34, z_min, 1);
+        let vi: f64 = (0..N_THETA)
+            .map(|j| (star[j] - p1[j]) * gamma[j] * (z[j] - p1[j]))
+            .sum();
+        assert!(vi <= 1e-9 * (1.0 + before), "trial {trial}: VI {vi}");
+        // And it is exactly on or inside the half-space.
+        let d1 = p1[8] * x[0][0] + p1[9] * x[0][1] + p1[10] * x[0][2] + m34;
+        assert!(d1 >= z_min - 1e-9, "{d1} < {z_min}");
+        // Inside Ω nothing moves.
+        let (q, m) = project_theta(&star, &theta0, &gamma, radius, &x, m34, z_min, 4);
+        assert!(!m && q == star);
+    }
+    assert!(moved_count > 500, "{moved_count}");
+}
+
+/// R3: with `e = WΔθ + ĉz ν` and a dead zone `d ≥ ĉz‖ν‖`, `(WΔθ)ᵀ DZ(e) ≥ 0`: the camera term
+/// cannot grow through the noise (random Δθ, geometry, noise up to the bound).
+#[test]
+fn dead_zone_keeps_the_noisy_descent_direction() {
+    let mut rng = Rng(102);
+    let mut active = 0;
+    for _ in 0..5000 {
+        let s = random_scene(&mut rng, 1, 3, 0.3);
+        let dth = s.theta_hat - s.theta;
+        let w = regressor_w(&s.x[0], &s.y[0]);
+        let cz = depth(&s.theta_hat, s.m34, &s.x[0]);
+        let sigma = rng.uniform(0.0, 2.0);
+        let nu = Vector2::new(rng.uniform(-1.0, 1.0), rng.uniform(-1.0, 1.0)) * sigma;
+        let e_true = w * dth;
+        let e = e_true + nu * cz;
+        let d = cz * nu.norm() * rng.uniform(1.0, 2.0);
+        let ez = dead_zone(&e, d);
+        active += usize::from(ez != Vector2::zeros());
+        assert!(e_true.dot(&ez) >= -1e-9 * e_true.norm() * e.norm());
+        // Continuity: ‖DZ(e)‖ = (‖e‖ − d)₊.
+        assert!((ez.norm() - (e.norm() - d).max(0.0)).abs() < 1e-9 * (1.0 + e.norm()));
+    }
+    assert!(active > 1000, "{active}");
+}
+
+/// R1 (eq. (31)): the measured projection error is `e = WΔθ` exactly (noise-free), and the
+/// robust rate is `−Γ⁻¹ Σ WᵀB1DZ(e)`, so `ΔθᵀΓθ̂̇ = −Σ (WΔθ)ᵀB1 DZ(e) ≤ 0`: evaluated with
+/// the controller's own θ̂̇ (potential inactive), random scenes k ∈ 1..4, n ∈ 1..7.
+#[test]
+fn robust_rate_is_a_descent_direction_of_the_camera_term() {
+    let mut rng = Rng(103);
+    let mut checked = 0;
+    for _ in 0..300 {
+        let k = rng.int(1, 4);
+        let n = rng.int(1, N_MAX);
+        let s = random_scene(&mut rng, k, n, 0.3);
+        let gamma = random_gamma(&mut rng);
+        let model = WangLiuModel {
+            dims: s.dims,
+            m34: s.m34,
+            gains: WangLiuGains {
+                lambda: 2.0,
+                k1: JointVector::repeat(5.0),
+                k2: 0.0,
+                k3: 1e-4,
+                gamma,
+                b1: Vector2::new(rng.uniform(0.1, 2.0), rng.uniform(0.1, 2.0)),
+                b2: Theta::zeros(),
+            },
+            potential: PotentialParams::relative_to(potential::singularity_measure(&s.theta_hat))
+                .unwrap(),
+            pinv: PinvConfig {
+                singular_tol: 0.0,
+                ..PinvConfig::default()
+            },
+            qddot_r_tau: 0.0,
+            law: AdaptiveLaw::Robust,
+        };
+        let mut c = WangLiu::new(model, s.theta_hat).unwrap();
+        let qd = s.qdot.as_slice()[..n].to_vec();
+        let inp = StepInput {
+            x: &s.x,
+            jacobians: &s.jac,
+            y: &s.y,
+            y_dot: &s.ydot,
+            qdot: &qd,
+            y_d: &s.y_d,
+            yd_dot: &s.yd_dot,
+            qdot_null: None,
+        };
+        c.step(&inp, 1e-3).unwrap();
+        let dth = s.theta_hat - s.theta;
+        let lhs: f64 = (0..N_THETA)
+            .map(|j| dth[j] * gamma[j] * c.theta_rate()[j])
+            .sum();
+        let rhs: f64 = c
+            .projection_errors()
+            .iter()
+            .map(|e| e.component_mul(&model.gains.b1).dot(e))
+            .sum();
+        assert!(lhs <= 0.0, "{lhs}");
+        assert!(
+            (lhs + rhs).abs() <= 1e-8 * rhs.max(1e-300),
+            "{lhs} vs -{rhs}"
+        );
+        checked += 1;
+    }
+    assert!(checked == 300);
+}
+
+/// The robust law does not error on the hot path: a point behind the estimated camera is
+/// floored (and the projection restores its depth), a rank-deficient Q̂ is damped.
+#[test]
+fn robust_law_regularises_instead_of_erroring() {
+    let mut rng = Rng(104);
+    let s = random_scene(&mut rng, 1, 3, 0.2);
+    let mut bad = s.theta_hat;
+    // Put the point behind the estimated camera.
+    let cz = depth(&bad, s.m34, &s.x[0]);
+    let x = s.x[0];
+    let shift = -(cz + 0.5) / x.norm_squared();
+    for c in 0..3 {
+        bad[8 + c] += shift * x[c];
+    }
+    assert!(depth(&bad, s.m34, &x) < 0.0);
+    let model = WangLiuModel {
+        dims: s.dims,
+        m34: s.m34,
+        gains: WangLiuGains {
+            lambda: 2.0,
+            k1: JointVector::repeat(5.0),
+            k2: 0.0,
+            k3: 1e-4,
+            gamma: Theta::repeat(1.0),
+            b1: Vector2::zeros(),
+            b2: Theta::zeros(),
+        },
+        potential: PotentialParams::relative_to(1.0).unwrap(),
+        pinv: PinvConfig {
+            singular_tol: 0.0,
+            ..PinvConfig::default()
+        },
+        qddot_r_tau: 0.0,
+        law: AdaptiveLaw::Robust,
+    };
+    let mut c = WangLiu::new(model, bad).unwrap();
+    let qd = s.qdot.as_slice()[..3].to_vec();
+    let inp = StepInput {
+        x: &s.x,
+        jacobians: &s.jac,
+        y: &s.y,
+        y_dot: &s.ydot,
+        qdot: &qd,
+        y_d: &s.y_d,
+        yd_dot: &s.yd_dot,
+        qdot_null: None,
+    };
+    c.step(&inp, 1e-3).unwrap();
+    eprintln!("{:?}", c.events());
+    assert!(c.events().regularised_steps == 1);
+    // z_ref was not positive: z_min = ratio·|m34|; the projection restored the depth.
+    assert!(depth(c.theta_hat(), s.m34, &x) >= c.min_depth() - 1e-9);
+    assert!(c.events().projection_steps == 1);
+    assert!(c.image_torque().iter().all(|v| v.is_finite()));
+    // A zero Jacobian (Q̂ = 0) is held, not an error.
+    let zj = [PointJacobian::zeros()];
+    let inp0 = StepInput {
+        jacobians: &zj,
+        ..inp
+    };
+    c.step(&inp0, 1e-3).unwrap();
+    assert_eq!(c.events().regularised_steps, 2);
+    for j in 0..3 {
+        assert!((c.image_torque()[j] + 5.0 * qd[j]).abs() < 1e-12);
+    }
+}
+
+/// The innovation gate: a +50 px and a +300 px jump of one frame are rejected (the trackers
+/// do not move), the following frames are used; a jump that persists for `max_rejects` frames
+/// restarts the trackers; the first frames are never gated (a start offset is not a jump).
+#[test]
+fn innovation_gate_rejects_jumps_and_accepts_persistent_moves() {
+    let cfg = AlphaBetaConfig::fading_memory(0.7, 0.1, 0.1);
+    let gate = InnovationGate {
+        px: 15.0,
+        sigmas: 6.0,
+        max_rejects: 12,
+    };
+    let mut est = ImageVelocityEstimator::new(cfg, 1).unwrap();
+    let dt = 1.0 / 120.0;
+    let y = |t: f64| {
+        Vector2::new(
+            300.0 + 60.0 * (0.4 * t).sin(),
+            200.0 - 60.0 * (0.4 * t).cos(),
+        )
+    };
+    assert_eq!(
+        est.update_gated(0.0, &[y(0.0)], &gate).unwrap(),
+        GateOutcome::Accepted
+    );
+    let mut outliers = 0;
+    for i in 1..600 {
+        let t = f64::from(i) * dt;
+        let jump = match i {
+            300 => Vector2::new(50.0, 0.0),
+            400 => Vector2::new(0.0, 300.0),
+            _ => Vector2::zeros(),
+        };
+        let r = est.update_gated(t, &[y(t) + jump], &gate).unwrap();
+        outliers += usize::from(r == GateOutcome::Outlier);
+        if i == 300 || i == 400 {
+            assert_eq!(r, GateOutcome::Outlier, "frame {i}");
+        }
+    }
+    assert_eq!(outliers, 2);
+    let (mut yo, mut vo) = ([Vector2::zeros()], [Vector2::zeros()]);
+    est.estimate(599.0 * dt, &mut yo, &mut vo).unwrap();
+    assert!((yo[0] - y(599.0 * dt)).norm() < 0.1);
+    // A persistent 40 px move: rejected until the gate's restart (or the tracker's own gap
+    // restart, whichever comes first: here the gap of 0.1 s after 11 rejected frames), then used.
+    let mut first_used = None;
+    for i in 600..700 {
+        let t = f64::from(i) * dt;
+        let r = est
+            .update_gated(t, &[y(t) + Vector2::new(40.0, 0.0)], &gate)
+            .unwrap();
+        if r != GateOutcome::Outlier && first_used.is_none() {
+            first_used = Some(i);
+        }
+    }
+    let first = first_used.unwrap();
+    assert!((611..=612).contains(&first), "{first}");
+    est.estimate(699.0 * dt, &mut yo, &mut vo).unwrap();
+    assert!((yo[0] - y(699.0 * dt) - Vector2::new(40.0, 0.0)).norm() < 0.1);
+    // The noise level is measured from the innovations.
+    let mut est = ImageVelocityEstimator::new(cfg, 1).unwrap();
+    let mut rng = Rng(7);
+    for i in 0..2000 {
+        let t = f64::from(i) * dt;
+        let nz = Vector2::new(rng.uniform(-1.0, 1.0), rng.uniform(-1.0, 1.0)) * 3f64.sqrt() * 0.5;
+        est.update_gated(t, &[y(t) + nz], &gate).unwrap();
+    }
+    let s = est.noise_level();
+    assert!(s > 0.5 && s < 0.8, "σ̂ {s} for σ = 0.5");
+}
+
+/// R1 and R6: `δ_i = Â_i[ẋ_i; 0] − ĉz_i ẏ_i = G'_i Δθ` (exact, random scenes), `δ_i = −Ẇ_iΔθ`
+/// (finite difference of the projection error along the motion at frozen θ̂), and block i of
+/// `Q̂q̇ − ẑ_r` equals `ĥ_i + δ_i`.
+#[test]
+fn velocity_prediction_error_is_the_bracket_regressor_times_dtheta() {
+    let mut rng = Rng(105);
+    for _ in 0..500 {
+        let k = rng.int(1, 4);
+        let n = rng.int(1, N_MAX);
+        let s = random_scene(&mut rng, k, n, 0.3);
+        let dth = s.theta_hat - s.theta;
+        let mut z_r = vec![0.0; 2 * k];
+        for i in 0..k {
+            let xdot = s.jac[i] * s.qdot;
+            let d =
+                velocity_prediction_error(&s.theta_hat, s.m34, &s.x[i], &xdot, &s.y[i], &s.ydot[i]);
+            let g = bracket_regressor(&xdot, &s.x[i], &s.y[i], &s.ydot[i]);
+            let gd = g * dth;
+            assert!((d - gd).norm() <= 1e-9 * (1.0 + d.norm()), "{d} vs {gd}");
+            // −Ẇ Δθ by a central difference along x(t) = x + t ẋ, y(t) its true projection.
+            let h = 1e-6;
+            let e_at = |t: f64| {
+                let x = s.x[i] + xdot * t;
+                let y = project(&s.theta, s.m34, &x).unwrap();
+                regressor_w(&x, &y) * dth
+            };
+            let wdot = (e_at(h) - e_at(-h)) / (2.0 * h);
+            assert!(
+                (d + wdot).norm() <= 1e-4 * (1.0 + d.norm()),
+                "{d} vs {}",
+                -wdot
+            );
+            let cz = depth(&s.theta_hat, s.m34, &s.x[i]);
+            let ydr = reference_image_velocity(&s.yd_dot[i], &image_error(&s.y[i], &s.y_d[i]), 2.0);
+            z_r[2 * i] = cz * ydr[0];
+            z_r[2 * i + 1] = cz * ydr[1];
+            let qq = point_image_jacobian(&s.theta_hat, s.m34, &s.y[i], &s.jac[i]) * s.qdot;
+            let hh = (s.ydot[i] - ydr) * cz;
+            let lhs = qq - Vector2::new(z_r[2 * i], z_r[2 * i + 1]);
+            assert!((lhs - hh - d).norm() <= 1e-9 * (1.0 + lhs.norm()));
+        }
+    }
+}
