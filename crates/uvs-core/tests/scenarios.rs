@@ -96,7 +96,10 @@ fn builtin_metrics_match_the_pre_refactor_values() {
         ("wang-liu-circle", 0.4094885578169324, 12.816800006549002),
         ("ibvs-baseline", 0.9592766823415316, 14.268574543865833),
     ] {
-        let m = run_named(name).metrics;
+        let (mut s, urdf) = load(name);
+        // Law parity: the bare law, without the joint-limit shield added since.
+        s.safety.joint_limit_shield = false;
+        let m = run(&s, &urdf, None).unwrap().metrics;
         assert!(
             (m.rms_px_last - rms).abs() < 1e-6,
             "{name}: rms {} vs {rms}",
@@ -108,4 +111,29 @@ fn builtin_metrics_match_the_pre_refactor_values() {
             m.max_abs_torque
         );
     }
+}
+
+/// The IBVS baseline can invert the adaptive laws' initial (wrong) camera: with no camera
+/// error it is the calibrated baseline exactly; with an error it runs differently.
+#[test]
+fn ibvs_initial_estimate_camera_is_the_perturbed_one() {
+    let (mut s, urdf) = load("ibvs-baseline");
+    s.duration_s = 2.0;
+    s.estimates.focal_error = 0.0;
+    s.estimates.camera_error = 0.0;
+    s.estimates.camera_rotation_deg = 0.0;
+    let cal = run(&s, &urdf, None).unwrap().metrics;
+    s.controller
+        .insert("camera_estimate".into(), "initial-estimate".into());
+    let same = run(&s, &urdf, None).unwrap().metrics;
+    assert_eq!(cal.rms_px_last, same.rms_px_last);
+    s.estimates.camera_error = 0.3;
+    s.estimates.camera_rotation_deg = 10.0;
+    let wrong = run(&s, &urdf, None).unwrap().metrics;
+    assert!(
+        (wrong.rms_px_last - cal.rms_px_last).abs() > 1e-3,
+        "{wrong:?}"
+    );
+    s.controller.insert("camera_estimate".into(), "nope".into());
+    assert!(run(&s, &urdf, None).is_err());
 }
