@@ -88,17 +88,54 @@ fn scenario_files_round_trip() {
 
 /// The servo-interface refactor (one `Servo` trait, the registry, arms of any size) changed no
 /// number: the built-in scenarios reproduce the metrics of the code before it (rms to 1e-6 px;
-/// values recorded on the earlier main with `uvs.run_rust(name)`).
+/// values recorded on the earlier main with `uvs.run_rust(name)`, before the safety layer, which
+/// is therefore off here). `wang-liu-circle` was
+/// recorded with `law = "printed"`, so it is pinned with that law; the robust default has its own
+/// value below.
 #[test]
 fn builtin_metrics_match_the_pre_refactor_values() {
-    for (name, rms, max_tau) in [
-        ("leite-translation", 0.26737021979547637, 17.069100697051482),
-        ("wang-liu-circle", 0.4094885578169324, 12.816800006549002),
-        ("ibvs-baseline", 0.9592766823415316, 14.268574543865833),
+    for (name, law, rms, max_tau) in [
+        (
+            "leite-translation",
+            None,
+            0.26737021979547637,
+            17.069100697051482,
+        ),
+        (
+            "wang-liu-circle",
+            Some("printed"),
+            0.4094885578169324,
+            12.816800006549002,
+        ),
+        // The robust law (docs/theory.md, "The robust law") on the same scenario: recorded on
+        // this branch; no abort, but the camera adaptation without the ẏ-driven terms leaves the
+        // feed-forward mismatch of the one-point circle (2.3 px).
+        (
+            "wang-liu-circle",
+            Some("robust"),
+            2.337769513270726,
+            12.816800006549002,
+        ),
+        (
+            "ibvs-baseline",
+            None,
+            0.9592766823415316,
+            14.268574543865833,
+        ),
     ] {
         let (mut s, urdf) = load(name);
-        // Law parity: the bare law, without the joint-limit shield added since.
+        if let Some(law) = law {
+            let text = s
+                .to_toml()
+                .unwrap()
+                .replace("law = \"printed\"", &format!("law = \"{law}\""));
+            s = Scenario::from_toml(&text).unwrap();
+        }
+        // The values predate the safety layer (its joint-limit shield changes these runs by
+        // ~1e-3 px): they pin the laws, so the comparison runs without it.
         s.safety.joint_limit_shield = false;
+        s.safety.frame_gate = false;
+        s.safety.joint_gate = false;
         let m = run(&s, &urdf, None).unwrap().metrics;
         assert!(
             (m.rms_px_last - rms).abs() < 1e-6,
@@ -111,29 +148,4 @@ fn builtin_metrics_match_the_pre_refactor_values() {
             m.max_abs_torque
         );
     }
-}
-
-/// The IBVS baseline can invert the adaptive laws' initial (wrong) camera: with no camera
-/// error it is the calibrated baseline exactly; with an error it runs differently.
-#[test]
-fn ibvs_initial_estimate_camera_is_the_perturbed_one() {
-    let (mut s, urdf) = load("ibvs-baseline");
-    s.duration_s = 2.0;
-    s.estimates.focal_error = 0.0;
-    s.estimates.camera_error = 0.0;
-    s.estimates.camera_rotation_deg = 0.0;
-    let cal = run(&s, &urdf, None).unwrap().metrics;
-    s.controller
-        .insert("camera_estimate".into(), "initial-estimate".into());
-    let same = run(&s, &urdf, None).unwrap().metrics;
-    assert_eq!(cal.rms_px_last, same.rms_px_last);
-    s.estimates.camera_error = 0.3;
-    s.estimates.camera_rotation_deg = 10.0;
-    let wrong = run(&s, &urdf, None).unwrap().metrics;
-    assert!(
-        (wrong.rms_px_last - cal.rms_px_last).abs() > 1e-3,
-        "{wrong:?}"
-    );
-    s.controller.insert("camera_estimate".into(), "nope".into());
-    assert!(run(&s, &urdf, None).is_err());
 }

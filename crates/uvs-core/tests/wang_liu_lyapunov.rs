@@ -15,7 +15,7 @@ fn load(law: &str) -> (Scenario, String) {
     let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");
     let text = std::fs::read_to_string(root.join("python/uvs/scenarios/wang-liu-circle.toml"))
         .unwrap()
-        .replace("law = \"robust\"", &format!("law = \"{law}\""));
+        .replace("law = \"printed\"", &format!("law = \"{law}\""));
     let s = Scenario::from_toml(&text).unwrap();
     let urdf = std::fs::read_to_string(root.join("python/uvs/robots/data/gen3_seed.urdf")).unwrap();
     (s, urdf)

@@ -101,7 +101,10 @@ impl RobotModel {
 /// [`dvector`] and its checks and messages.
 fn read_joint_vector(name: &str, obj: &Bound<'_, PyAny>, dst: &mut [f64]) -> PyResult<()> {
     let n = dst.len();
-    let fast = obj.cast::<PyArray1<f64>>().ok().and_then(|a| a.to_vec().ok());
+    let fast = obj
+        .cast::<PyArray1<f64>>()
+        .ok()
+        .and_then(|a| a.to_vec().ok());
     let v = match fast {
         Some(v) => v,
         None => dvector(name, obj)?,

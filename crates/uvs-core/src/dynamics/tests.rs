@@ -198,7 +198,10 @@ fn the_oblique_test_arm_has_no_axis_aligned_joint() {
     assert_eq!(m.dof(), 4);
     // every joint axis has all three components well away from zero (in its joint frame)
     for (i, a) in m.axes.iter().enumerate() {
-        assert!(a.iter().all(|c| c.abs() > 0.2), "axis {i} in its frame: {a:?}");
+        assert!(
+            a.iter().all(|c| c.abs() > 0.2),
+            "axis {i} in its frame: {a:?}"
+        );
     }
 }
 

@@ -68,6 +68,9 @@ pub struct RobustParams {
     /// diag B3 = b3 I of the velocity-prediction term `Σ G'_jᵀ B3 δ_j`, `δ_j = Q̂_j q̇ − ĉz_j ẏ_j
     /// = G'_j Δθ` (0 disables it).
     pub b3: f64,
+    /// Add the printed law's regression terms `Y(ẏ_r)ĥ + Lᵀs_q` of (32) to the rate (no
+    /// Lyapunov argument for them, WL-E6; the projection and the hot-path handling still apply).
+    pub printed_terms: bool,
 }
 
 impl Default for RobustParams {
@@ -78,6 +81,7 @@ impl Default for RobustParams {
             dead_zone_sigmas: 3.0,
             dead_zone_px: 0.0,
             b3: 0.0,
+            printed_terms: false,
         }
     }
 }
@@ -769,9 +773,28 @@ impl WangLiu {
             d.grad_u_norm,
             dims,
         );
+        let mut y_h = Theta::zeros();
+        let mut l_t_sq = Theta::zeros();
+        if self.robust.printed_terms && !regularised {
+            let w = d.r.pinv.apply_projector(&d.r.q_hat, &(d.r.h_hat * g.k3));
+            for i in 0..k {
+                let xdot = inp.jacobians[i] * d.r.qdot;
+                let gi = bracket_regressor(&xdot, &inp.x[i], &inp.y[i], &d.r.ydot_r[i]);
+                let wi = Vector2::new(w[2 * i], w[2 * i + 1]);
+                y_h -= gi.transpose() * wi;
+                let mut qs = Vector2::zeros();
+                for j in 0..n {
+                    qs[0] += d.r.q_hat[(2 * i, j)] * d.r.s_q[j];
+                    qs[1] += d.r.q_hat[(2 * i + 1, j)] * d.r.s_q[j];
+                }
+                let sdot = d.r.s_y[i].dot(&qs);
+                for c in 0..3 {
+                    l_t_sq[8 + c] -= g.k3 * sdot * inp.x[i][c];
+                }
+            }
+        }
         let sq2 = d.r.s_q.norm_squared();
-        let zero = Theta::zeros();
-        d.theta_rate = adaptive_rate(&g.gamma, &g.b2, &zero, &zero, &w_b1_e, sq2, &d.grad_u);
+        d.theta_rate = adaptive_rate(&g.gamma, &g.b2, &y_h, &l_t_sq, &w_b1_e, sq2, &d.grad_u);
         let next = th + d.theta_rate * dt;
         let ok = next.iter().all(|v| v.is_finite())
             && qddot_r.iter().all(|v| v.is_finite())

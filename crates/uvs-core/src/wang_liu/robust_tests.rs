@@ -348,3 +348,65 @@ fn velocity_prediction_error_is_the_bracket_regressor_times_dtheta() {
         }
     }
 }
+
+/// WL-E14: V of eq. (38) has no image-error term. A state on the sliding surface with exact
+/// estimates (`s_q = 0`, `Δθ = 0`, `Δφ = 0`) has `V = 0` whatever the image error: the nominal
+/// reference `q̇_r = Q⁺ c_z(ẏ_d − λΔy)` is defined for any Δy (here 100 px), so "bounded V ⇒
+/// bounded image errors" does not follow from (38); the image error is bounded only through
+/// `ĥ` (R6: `s_y = Δẏ + λΔy` is a stable filter of Δy).
+#[test]
+fn v38_has_no_image_error_term() {
+    let mut rng = Rng(106);
+    let s = random_scene(&mut rng, 1, 3, 0.0);
+    let mut r = NominalReferences::new();
+    let far = [s.y[0] + Vector2::new(100.0, 0.0)];
+    let inp = StepInput {
+        x: &s.x,
+        jacobians: &s.jac,
+        y: &s.y,
+        y_dot: &s.ydot,
+        qdot: &s.qdot.as_slice()[..3],
+        y_d: &far,
+        yd_dot: &s.yd_dot,
+        qdot_null: None,
+    };
+    nominal_references(
+        &s.theta,
+        s.m34,
+        2.0,
+        &inp,
+        s.dims,
+        &PinvConfig::default(),
+        &mut r,
+    )
+    .unwrap();
+    // Move q̇ onto q̇_r: s_q = 0 exactly; the image error stays 100 px.
+    let qdot = r.qdot_r;
+    let inp = StepInput {
+        qdot: &qdot.as_slice()[..3],
+        ..inp
+    };
+    nominal_references(
+        &s.theta,
+        s.m34,
+        2.0,
+        &inp,
+        s.dims,
+        &PinvConfig::default(),
+        &mut r,
+    )
+    .unwrap();
+    assert!(r.s_q.norm() < 1e-9 * (1.0 + qdot.norm()));
+    assert!((r.dy[0].norm() - 100.0).abs() < 1e-9);
+    let h = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0];
+    let v = lyapunov_v(
+        &h,
+        &r.s_q.as_slice()[..3],
+        &Theta::zeros(),
+        &Theta::repeat(1.0),
+        &[0.0],
+        &[1.0],
+    )
+    .unwrap();
+    assert!(v < 1e-15, "{v}");
+}

@@ -101,6 +101,9 @@ pub struct WangLiuConfig {
     /// Robust law: gain B3 of the velocity-prediction term (0 disables it).
     #[serde(default)]
     pub b3: f64,
+    /// Robust law: also integrate the printed regression terms of (32) (no Lyapunov argument).
+    #[serde(default)]
+    pub printed_terms: bool,
     /// Robust law: discount ξ of the smoother α–β–γ tracker whose velocities feed the
     /// velocity-prediction term.
     #[serde(default = "default_adapt_xi")]
@@ -164,6 +167,7 @@ fn robust_params(c: &WangLiuConfig) -> RobustParams {
         dead_zone_sigmas: c.dead_zone_sigmas,
         dead_zone_px: c.dead_zone_px,
         b3: c.b3,
+        printed_terms: c.printed_terms,
     }
 }
 
