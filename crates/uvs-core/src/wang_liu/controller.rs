@@ -161,6 +161,7 @@ pub fn dead_zone(e: &Vector2<f64>, d: f64) -> Vector2<f64> {
 /// `θ ← θ + Γ⁻¹a (b − aᵀθ)/(aᵀΓ⁻¹a)`, `a = [0₈; x_i]`, `b = z_min − m34`). Every single projection
 /// is onto a convex set containing any θ* ∈ Ω, hence `‖P(z) − θ*‖_Γ ≤ ‖z − θ*‖_Γ` for the
 /// composition too. Returns the projected θ and whether anything moved.
+#[allow(clippy::too_many_arguments)]
 pub fn project_theta(
     z: &Theta,
     theta0: &Theta,
@@ -414,7 +415,7 @@ pub fn nominal_references_floored(
     d.h_hat.fill(0.0);
     for i in 0..k {
         let mut cz = depth(th, m34, &inp.x[i]);
-        if depth_floor > 0.0 && !(cz >= depth_floor) {
+        if depth_floor > 0.0 && (cz.is_nan() || cz < depth_floor) {
             cz = depth_floor;
             floored = true;
         }

@@ -231,8 +231,8 @@ fn robust_law_regularises_instead_of_erroring() {
     };
     c.step(&inp0, 1e-3).unwrap();
     assert_eq!(c.events().regularised_steps, 2);
-    for j in 0..3 {
-        assert!((c.image_torque()[j] + 5.0 * qd[j]).abs() < 1e-12);
+    for (t, v) in c.image_torque().iter().zip(qd.iter()) {
+        assert!((t + 5.0 * v).abs() < 1e-12);
     }
 }
 
