@@ -113,6 +113,31 @@ fn controller_step_and_kernels_allocate_nothing() {
             law: AdaptiveLaw::Implementable,
         };
         let mut ctl = WangLiu::new(model, theta0).unwrap();
+        // The robust law (projection, dead zone, velocity-prediction term) and the gated trackers.
+        let mut ctl_r = WangLiu::new(
+            WangLiuModel {
+                law: AdaptiveLaw::Robust,
+                pinv: PinvConfig {
+                    singular_tol: 0.0,
+                    ..PinvConfig::default()
+                },
+                ..model
+            },
+            theta0,
+        )
+        .unwrap();
+        ctl_r
+            .set_robust(RobustParams {
+                b3: 1e-4,
+                ..RobustParams::default()
+            })
+            .unwrap();
+        let gate = InnovationGate {
+            px: 15.0,
+            sigmas: 6.0,
+            max_rejects: 12,
+        };
+        let mut est_g = ImageVelocityEstimator::new(AlphaBetaConfig::default(), k).unwrap();
         let mut est = ImageVelocityEstimator::new(AlphaBetaConfig::default(), k).unwrap();
         // Precompute inputs for many periods (allocation allowed here).
         let frames: Vec<_> = (0..50).map(|s| scene(k, n, s as f64 * 0.01)).collect();
@@ -150,6 +175,11 @@ fn controller_step_and_kernels_allocate_nothing() {
                 qdot_null: None,
             };
             ctl.step(&inp, 1e-3).unwrap();
+            est_g.update_gated(t, y, &gate).unwrap();
+            ctl_r.set_noise_level(est_g.noise_level());
+            ctl_r.set_adaptation_velocity(&v_est);
+            ctl_r.step(&inp, 1e-3).unwrap();
+            checksum += ctl_r.theta_hat()[0] + ctl_r.image_torque()[0];
             ctl.torque(&fphi, &mut tau).unwrap();
             dynamics_parameter_rate(&f, n, ctl.s_q(), &k4, &mut phi_rate).unwrap();
             // the individual kernels

@@ -139,7 +139,11 @@ fn robust_rate_is_a_descent_direction_of_the_camera_term() {
             law: AdaptiveLaw::Robust,
         };
         let mut c = WangLiu::new(model, s.theta_hat).unwrap();
-        let b3 = if checked % 2 == 0 { 0.0 } else { rng.uniform(1e-3, 1.0) };
+        let b3 = if checked % 2 == 0 {
+            0.0
+        } else {
+            rng.uniform(1e-3, 1.0)
+        };
         c.set_robust(RobustParams {
             b3,
             ..RobustParams::default()
@@ -169,7 +173,14 @@ fn robust_rate_is_a_descent_direction_of_the_camera_term() {
         if c.events().regularised_steps == 0 {
             for i in 0..k {
                 let xdot = s.jac[i] * s.qdot;
-                let d = velocity_prediction_error(&s.theta_hat, s.m34, &s.x[i], &xdot, &s.y[i], &s.ydot[i]);
+                let d = velocity_prediction_error(
+                    &s.theta_hat,
+                    s.m34,
+                    &s.x[i],
+                    &xdot,
+                    &s.y[i],
+                    &s.ydot[i],
+                );
                 rhs += b3 * d.norm_squared();
             }
         } else {
