@@ -7,7 +7,8 @@ that the test takes seconds, not the minutes of a build:
 * ``python3.11 -m venv DIR`` makes ``DIR/bin/activate`` (which keeps the stand-ins on PATH),
 * ``pip`` and ``maturin`` check their arguments and record them (the real ``maturin build
   --release`` and ``pip install`` of the wheel are what ``scripts/test.sh`` runs before pytest),
-* ``uvs`` is the real CLI with every run cut to 0.2 s of simulated time.
+* ``uvs`` is the real CLI with every run cut to 0.2 s of simulated time (exit 1, a run that
+  does not meet its success criterion, counts as having run).
 
 A block preceded by ``<!-- readme-test: skip (reason) -->`` is not run (only the test command
 itself, which would run this test again).
@@ -82,7 +83,10 @@ SHIMS = {
           args+=("$a")
         done
         case "$1" in
-          run|demo) exec "$UVS_README_PY" -m uvs.cli "${args[@]}" --duration 0.2 ;;
+          # a 0.2-s cut of a run cannot meet its [success] criterion: exit 1 is that verdict,
+          # not a broken command (usage errors stay 2)
+          run|demo) "$UVS_README_PY" -m uvs.cli "${args[@]}" --duration 0.2; rc=$?
+                    if [ $rc = 1 ]; then exit 0; fi; exit $rc ;;
           *) exec "$UVS_README_PY" -m uvs.cli "$@" ;;
         esac
     """,
