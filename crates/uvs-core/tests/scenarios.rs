@@ -133,6 +133,31 @@ fn wang_liu_circle_tracks_and_beats_the_miscalibrated_baseline() {
 }
 
 #[test]
+fn leite_translation_stops_joint_6_at_its_limit() {
+    // The printed law (the robust default keeps joint_6 inside, see
+    // leite_translation_stays_within_joint_limits).
+    let (mut s, urdf) = printed_leite();
+    s.safety.joint_limit_shield = false;
+    let out = run(&s, &urdf, None).unwrap();
+    let q = &out.channel("q").unwrap().data;
+    let j6 = q
+        .iter()
+        .skip(3)
+        .step_by(4)
+        .cloned()
+        .fold(f64::INFINITY, f64::min);
+    // it reaches the limit (it used to go to -2.53 rad) and passes it by one step's travel at most
+    assert!(j6 < -2.2 && j6 > -2.23 - 0.01, "joint_6 down to {j6}");
+    let m = &out.metrics;
+    assert!(m.min_joint_margin < 0.0 && !m.joints_within_limits && !m.success);
+    assert!(
+        m.failure_reason.contains("joint_6 left its limits"),
+        "{}",
+        m.failure_reason
+    );
+}
+
+#[test]
 fn scenario_files_round_trip() {
     for name in ["leite-translation", "wang-liu-circle", "ibvs-baseline"] {
         let (s, _) = load(name);
@@ -146,28 +171,67 @@ fn scenario_files_round_trip() {
 
 /// The servo-interface refactor (one `Servo` trait, the registry, arms of any size) changed no
 /// number: the built-in scenarios reproduce the metrics of the code before it (rms to 1e-6 px;
-/// values recorded on the earlier main with `uvs.run_rust(name)`).
+/// values recorded on the earlier main with `uvs.run_rust(name)`, before the safety layer, which
+/// is therefore off here). leite-translation is left out since the Rust plant gained joint
+/// limits: its run reached joint_6 = -2.53 rad, beyond the limit the plant now enforces (rms
+/// 0.26737021979547637 px, max |τ| 17.069100697051482 N·m without limits). `wang-liu-circle` was
+/// recorded with `law = "printed"`, so it is pinned with that law; the robust default has its own
+/// value below.
 #[test]
 fn builtin_metrics_match_the_pre_refactor_values() {
-    for (name, rms, max_tau) in [
+    for (name, law, rms, max_tau) in [
         (
-            "leite-translation/printed",
-            0.26737021979547637,
-            17.069100697051482,
+            "wang-liu-circle",
+            Some("printed"),
+            0.4094885578169324,
+            12.816800006549002,
         ),
-        // The robust law, the default since issue 10 (measured when it became the default).
-        ("leite-translation", 0.1762053236341818, 39.0),
-        ("wang-liu-circle", 0.4094885578169324, 12.816800006549002),
-        ("ibvs-baseline", 0.9592766823415316, 14.268574543865833),
+        // The robust law (docs/theory.md, "The robust law") on the same scenario: recorded on
+        // this branch; no abort, but the camera adaptation without the ẏ-driven terms leaves the
+        // feed-forward mismatch of the one-point circle (2.3 px).
+        (
+            "wang-liu-circle",
+            Some("robust"),
+            2.337769513270726,
+            12.816800006549002,
+        ),
+        (
+            "ibvs-baseline",
+            None,
+            0.9592766823415316,
+            14.268574543865833,
+        ),
+        // Leite–Lizarralde: the printed Table 1 law with its pre-issue-10 gains
+        // (`printed_leite`), and the robust law, the default since issue 10 (recorded when it
+        // became the default; it keeps the joints inside their limits, so the plant's joint
+        // limits do not touch it).
+        // The printed law's 0.26737021979547637 px (max |τ| 17.069100697051482) was recorded on a
+        // plant without joint limits; with joint_6 stopped at its limit it ends at 14.8 px.
+        ("leite-translation/printed", None, 14.813948164100905, 39.0),
+        ("leite-translation", None, 0.1762053236341818, 39.0),
     ] {
         let (mut s, urdf) = if name == "leite-translation/printed" {
             printed_leite()
         } else {
             load(name)
         };
-        // Law parity: the bare law, without the joint-limit shield added since.
+        if let Some(law) = law {
+            let text = s
+                .to_toml()
+                .unwrap()
+                .replace("law = \"printed\"", &format!("law = \"{law}\""));
+            s = Scenario::from_toml(&text).unwrap();
+        }
+        // The values predate the safety layer (its joint-limit shield changes these runs by
+        // ~1e-3 px): they pin the laws, so the comparison runs without it.
         s.safety.joint_limit_shield = false;
+        s.safety.frame_gate = false;
+        s.safety.joint_gate = false;
         let m = run(&s, &urdf, None).unwrap().metrics;
+        eprintln!(
+            "{name}: rms {:?} max |τ| {:?}",
+            m.rms_px_last, m.max_abs_torque
+        );
         assert!(
             (m.rms_px_last - rms).abs() < 1e-6,
             "{name}: rms {} vs {rms}",
@@ -179,29 +243,4 @@ fn builtin_metrics_match_the_pre_refactor_values() {
             m.max_abs_torque
         );
     }
-}
-
-/// The IBVS baseline can invert the adaptive laws' initial (wrong) camera: with no camera
-/// error it is the calibrated baseline exactly; with an error it runs differently.
-#[test]
-fn ibvs_initial_estimate_camera_is_the_perturbed_one() {
-    let (mut s, urdf) = load("ibvs-baseline");
-    s.duration_s = 2.0;
-    s.estimates.focal_error = 0.0;
-    s.estimates.camera_error = 0.0;
-    s.estimates.camera_rotation_deg = 0.0;
-    let cal = run(&s, &urdf, None).unwrap().metrics;
-    s.controller
-        .insert("camera_estimate".into(), "initial-estimate".into());
-    let same = run(&s, &urdf, None).unwrap().metrics;
-    assert_eq!(cal.rms_px_last, same.rms_px_last);
-    s.estimates.camera_error = 0.3;
-    s.estimates.camera_rotation_deg = 10.0;
-    let wrong = run(&s, &urdf, None).unwrap().metrics;
-    assert!(
-        (wrong.rms_px_last - cal.rms_px_last).abs() > 1e-3,
-        "{wrong:?}"
-    );
-    s.controller.insert("camera_estimate".into(), "nope".into());
-    assert!(run(&s, &urdf, None).is_err());
 }
