@@ -29,11 +29,34 @@ fn run_named(name: &str) -> RunOutput {
     out
 }
 
-// The Rust plant now stops joint_6 at its URDF limit as PyBullet does (docs/robustness.md);
-// leite-translation drove it to -2.53 rad (limit -2.23) and, stopped there, no longer tracks
-// (rms 27.7 px on this branch). The robust Leite law (issue 10) is made in parallel.
+/// `leite-translation` with the printed Table 1 law and the gains it had before the robust law
+/// became the default (absolute gains tuned to this camera, pitch held at 0).
+fn printed_leite() -> (Scenario, String) {
+    let (mut s, urdf) = load("leite-translation");
+    let c = &mut s.controller;
+    let printed = toml::toml! {
+        law = "printed"
+        k_xy = 3.0
+        k_a = 3.0
+        k_o = 10.0
+        gamma_perp = 0.1
+        gamma_z = 2e-9
+        gamma_d = 0.01
+        k_d = [20.0, 20.0, 10.0, 2.0]
+        ref_filter_tau = 0.01
+        pinv_eps = 1.0
+        pinv_lambda_max = 0.5
+        pitch_gain = 2.0
+        pitch_d = 0.0
+        sample_timeout = 0.1
+    };
+    for (k, v) in printed {
+        c.insert(k, v);
+    }
+    (s, urdf)
+}
+
 #[test]
-#[ignore = "issue 10: law robustness (Leite drives joint_6 into its limit)"]
 fn leite_translation_tracks_with_unknown_camera_and_dynamics() {
     let (s, _) = load("leite-translation");
     assert!(s.estimates.camera_error >= 0.3 && s.estimates.dynamics_error >= 0.3);
@@ -47,6 +70,37 @@ fn leite_translation_tracks_with_unknown_camera_and_dynamics() {
     );
     assert!(m.torque_within_limits && m.max_abs_torque <= 39.0);
     assert_eq!(m.frames_not_visible, 0);
+}
+
+/// The robust Leite law (the default) on `leite-translation` for its whole 40 s: tracks, and
+/// its joint-limit task (R10) keeps every joint inside its URDF limits (the printed law drives
+/// joint_6 to −2.53 rad, past −2.23, from t = 24.7 s).
+#[test]
+fn leite_translation_stays_within_joint_limits() {
+    let out = run_named("leite-translation");
+    let m = &out.metrics;
+    assert!(m.rms_px_last < 0.5, "rms {}", m.rms_px_last);
+    assert!(m.torque_within_limits);
+    let q = out.channel("q").unwrap();
+    // URDF limits of joint_1 (continuous), joint_2, joint_4, joint_6.
+    let lim = [f64::INFINITY, 2.41, 2.66, 2.23];
+    for row in q.data.chunks(4) {
+        for (v, l) in row.iter().zip(lim) {
+            assert!(v.abs() < l, "joint at {v} (limit {l})");
+        }
+    }
+    // The printed law with the same scenario leaves the limits (what R10 fixes).
+    let (mut s, urdf) = printed_leite();
+    s.safety.joint_limit_shield = false;
+    let p = run(&s, &urdf, None).unwrap();
+    let q6_min = p
+        .channel("q")
+        .unwrap()
+        .data
+        .chunks(4)
+        .map(|r| r[3])
+        .fold(f64::INFINITY, f64::min);
+    assert!(q6_min < -2.23, "printed law: min q6 {q6_min}");
 }
 
 #[test]
@@ -80,7 +134,11 @@ fn wang_liu_circle_tracks_and_beats_the_miscalibrated_baseline() {
 
 #[test]
 fn leite_translation_stops_joint_6_at_its_limit() {
-    let out = run_named("leite-translation");
+    // The printed law (the robust default keeps joint_6 inside, see
+    // leite_translation_stays_within_joint_limits).
+    let (mut s, urdf) = printed_leite();
+    s.safety.joint_limit_shield = false;
+    let out = run(&s, &urdf, None).unwrap();
     let q = &out.channel("q").unwrap().data;
     let j6 = q
         .iter()
@@ -143,8 +201,20 @@ fn builtin_metrics_match_the_pre_refactor_values() {
             0.9592766823415316,
             14.268574543865833,
         ),
+        // Leite–Lizarralde: the printed Table 1 law with its pre-issue-10 gains
+        // (`printed_leite`), and the robust law, the default since issue 10 (recorded when it
+        // became the default; it keeps the joints inside their limits, so the plant's joint
+        // limits do not touch it).
+        // The printed law's 0.26737021979547637 px (max |τ| 17.069100697051482) was recorded on a
+        // plant without joint limits; with joint_6 stopped at its limit it ends at 14.8 px.
+        ("leite-translation/printed", None, 14.813948164100905, 39.0),
+        ("leite-translation", None, 0.1762053236341818, 39.0),
     ] {
-        let (mut s, urdf) = load(name);
+        let (mut s, urdf) = if name == "leite-translation/printed" {
+            printed_leite()
+        } else {
+            load(name)
+        };
         if let Some(law) = law {
             let text = s
                 .to_toml()
@@ -158,6 +228,10 @@ fn builtin_metrics_match_the_pre_refactor_values() {
         s.safety.frame_gate = false;
         s.safety.joint_gate = false;
         let m = run(&s, &urdf, None).unwrap().metrics;
+        eprintln!(
+            "{name}: rms {:?} max |τ| {:?}",
+            m.rms_px_last, m.max_abs_torque
+        );
         assert!(
             (m.rms_px_last - rms).abs() < 1e-6,
             "{name}: rms {} vs {rms}",

@@ -17,6 +17,9 @@
 //! `+K_xy e_xy` cancels `−e_xyᵀK_xy e_o`); see `docs/theory.md`. [`kinematic_lyapunov`] evaluates it.
 
 pub mod config;
+pub mod robust;
+
+pub use robust::{LeiteLaw, RobustGains};
 
 use super::{damped_right_pinv_3x4, saturate, SlotineLiRegressor};
 use crate::camera::OpticalAxis;
@@ -57,6 +60,10 @@ pub struct LeiteGains {
     pub tau_limit: Vector4<f64>,
     /// A camera sample older than this (s) counts as "target not seen".
     pub sample_timeout: f64,
+    /// The printed law or its robust form ([`robust`]).
+    pub law: LeiteLaw,
+    /// Gains of the robust form (unused by the printed law).
+    pub robust: RobustGains,
 }
 
 impl LeiteGains {
@@ -102,6 +109,39 @@ impl LeiteGains {
         }
         if let Some((k, phi)) = self.pitch_task {
             check_finite("gains.pitch_task", &[k, phi])?;
+        }
+        let r = &self.robust;
+        let vals = [
+            r.gamma_perp_rel,
+            r.gamma_z_rel,
+            r.pinv_eps_rel,
+            r.pinv_lambda_rel,
+            r.dead_zone_px,
+            r.sigma_mod,
+            r.param_ratio,
+            r.gate_rel,
+            r.gate_min_px,
+            r.gate_area_rel,
+            r.gate_reset_s,
+            r.ref_blend_s,
+            r.limit_gain,
+            r.limit_margin,
+            r.u_max,
+            r.scale_id_s,
+        ];
+        check_finite("gains.robust", &vals)?;
+        if vals.iter().any(|v| *v < 0.0)
+            || r.param_ratio <= 1.0
+            || r.pinv_eps_rel <= 0.0
+            || r.joint_limits
+                .iter()
+                .any(|[lo, hi]| lo.is_nan() || hi.is_nan() || lo > hi)
+        {
+            return Err(UvsError::Domain {
+                arg: "gains.robust",
+                reason: "robust gains must be non-negative, param_ratio > 1, pinv_eps_rel > 0, \
+                         joint limits lo <= hi",
+            });
         }
         Ok(())
     }
@@ -311,6 +351,7 @@ pub struct LeiteController<R: SlotineLiRegressor<4>> {
     regressor: R,
     state: LeiteState,
     grad: Vec<f64>,
+    robust: robust::RobustState,
 }
 
 impl<R: SlotineLiRegressor<4>> LeiteController<R> {
@@ -351,6 +392,7 @@ impl<R: SlotineLiRegressor<4>> LeiteController<R> {
             lambda2: 0.0,
             initialized: false,
         };
+        let robust = robust::RobustState::new(&a_perp0, &a_z0, gains.robust.param_ratio);
         Ok(LeiteController {
             gains,
             axis,
@@ -358,6 +400,7 @@ impl<R: SlotineLiRegressor<4>> LeiteController<R> {
             regressor,
             state,
             grad: vec![0.0; n],
+            robust,
         })
     }
 
@@ -369,6 +412,11 @@ impl<R: SlotineLiRegressor<4>> LeiteController<R> {
     /// The gains.
     pub fn gains(&self) -> &LeiteGains {
         &self.gains
+    }
+
+    /// What the robust law handled without stopping (all zero for the printed law).
+    pub fn events(&self) -> &crate::control::servo::Events {
+        &self.robust.events
     }
 
     /// The camera convention the controller assumes.
@@ -410,6 +458,9 @@ impl<R: SlotineLiRegressor<4>> LeiteController<R> {
         check_finite("dtheta", dtheta.as_slice())?;
         check_finite("reference", reference.p_vd.as_slice())?;
         check_finite("reference", reference.dp_vd.as_slice())?;
+        if self.gains.law == LeiteLaw::Robust {
+            return Ok(self.step_robust(t, dt, theta, dtheta, sample, reference));
+        }
         if let Some((ts, p_v)) = sample {
             check_finite("sample", &[ts])?;
             check_features("sample", &p_v)?;
@@ -571,6 +622,8 @@ mod tests {
             pitch_task: Some((2.0, 0.0)),
             tau_limit: Vector4::from_element(1e3),
             sample_timeout: 0.1,
+            law: LeiteLaw::Printed,
+            robust: RobustGains::default(),
         }
     }
 
@@ -799,5 +852,74 @@ mod tests {
             "adaptation frozen while blind"
         );
         assert!(dth.norm() < 1e-3, "arm at rest: |dθ| = {}", dth.norm());
+    }
+
+    /// The robust law on the double integrator: a start 30 px off the trajectory, one +300 px
+    /// detection at 10 s (rejected by the gate, R7) and a 3 s occlusion from 15 s (hold, then a
+    /// smooth resume, R8): it still tracks to < 0.5 px over the last 20 %.
+    #[test]
+    fn robust_law_rejects_an_outlier_and_survives_an_occlusion() {
+        let s = setup();
+        let l = planar_lengths(&Links::SEED);
+        let beta = depth_to_area_beta(800.0, 0.1).unwrap();
+        let ap0 = a_perp(&(l * 1.3), beta * 0.7, 800.0 * 1.3, 0.9).unwrap();
+        let az0 = a_z(&(l * 1.3), beta * 0.7).unwrap();
+        let mut g = gains();
+        g.law = LeiteLaw::Robust;
+        let masses = [1.0, 2.0, 0.5, 0.3];
+        let mut ctl = LeiteController::new(
+            g,
+            OpticalAxis::MinusZ,
+            s.cam.o_c,
+            PointMasses,
+            ap0,
+            az0,
+            &[0.5, 1.0, 0.25, 0.15],
+        )
+        .unwrap();
+        let mut th = Vector4::new(0.2, 0.3, -1.8, 2.1);
+        let mut dth = Vector4::zeros();
+        let p0 = features(&s, &th) + Vector3::new(30.0, 0.0, 0.0);
+        let dt = 1e-3;
+        let n = 30_000;
+        let mut max_xy = 0.0f64;
+        let mut max_jump = 0.0f64;
+        let mut last_u = Vector4::zeros();
+        for k in 0..n {
+            let t = k as f64 * dt;
+            let w = 0.4;
+            let p_vd = p0 + Vector3::new(30.0 * (w * t).sin(), 25.0 * (1.0 - (w * t).cos()), 0.0);
+            let dp_vd = Vector3::new(30.0 * w * (w * t).cos(), 25.0 * w * (w * t).sin(), 0.0);
+            let meas = features(&s, &th);
+            let sample = if k == 10_000 {
+                Some((t, meas + Vector3::new(300.0, 0.0, 0.0)))
+            } else if (15_000..18_000).contains(&k) {
+                None
+            } else {
+                Some((t, meas))
+            };
+            let tau = ctl
+                .step(t, dt, &th, &dth, sample, &FeatureReference { p_vd, dp_vd })
+                .unwrap();
+            let u = ctl.state().u;
+            if k > 100 {
+                max_jump = max_jump.max((u - last_u).amax());
+            }
+            last_u = u;
+            if k > n * 4 / 5 {
+                let e = meas - p_vd;
+                max_xy = max_xy.max(Vector2::new(e.x, e.y).norm());
+            }
+            for i in 0..4 {
+                dth[i] += dt * tau[i] / masses[i];
+            }
+            th += dth * dt;
+        }
+        let ev = *ctl.events();
+        assert_eq!(ev.frames_outlier, 1, "{ev:?}");
+        assert_eq!(ev.vision_lost, 1, "{ev:?}");
+        assert!(ev.hold_steps >= 2900, "{ev:?}");
+        assert!(max_xy < 0.5, "image error over the last 20 %: {max_xy} px");
+        assert!(max_jump < 0.2, "u jumped by {max_jump} rad/s in one period");
     }
 }
