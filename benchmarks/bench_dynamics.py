@@ -7,7 +7,8 @@ For each call (inverse dynamics / ``rnea``, mass matrix / ``crba``, Coriolis mat
 ``computeCoriolisMatrix``, gravity / ``computeGeneralizedGravity``, joint-torque regressor /
 ``computeJointTorqueRegressor``, forward dynamics / ``aba``) the two libraries are timed
 interleaved (round-robin; the best of the rounds, as timeit advises), on the same random
-state, after checking that their results agree. Pinocchio is an optional benchmark dependency (``pip install pin``).
+state, after checking that their results agree. Pinocchio is an optional benchmark
+dependency (``pip install pin``).
 Prints a Markdown table: ns per call and the ratio uvs / Pinocchio (< 1: uvs faster).
 """
 

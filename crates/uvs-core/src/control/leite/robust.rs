@@ -455,6 +455,8 @@ pub struct RobustState {
     pub t_blend0: f64,
     pub theta_c: Vector4<f64>,
     pub gate_closed_since: Option<f64>,
+    /// Frames the innovation gate let through (the safety layer counts `frames_accepted`).
+    pub gated_in: u64,
     pub was_ok: bool,
     pub need_reacquire: bool,
     /// Initial scale identification (R12): start time, start features, integrated prediction,
@@ -488,6 +490,7 @@ impl RobustState {
             t_blend0: 0.0,
             theta_c: Vector4::zeros(),
             gate_closed_since: None,
+            gated_in: 0,
             was_ok: false,
             need_reacquire: true,
             id_t0: 0.0,
@@ -583,7 +586,7 @@ impl<R: SlotineLiRegressor<4>> LeiteController<R> {
                 }
                 if accept {
                     rs.gate_closed_since = None;
-                    rs.events.frames_accepted += 1;
+                    rs.gated_in += 1;
                     st.p_v = p_meas;
                     st.sample_time = ts;
                     rs.theta_c = theta_c;
@@ -662,7 +665,7 @@ impl<R: SlotineLiRegressor<4>> LeiteController<R> {
         if st.vision_ok
             && !rs.was_ok
             && st.sample_time > f64::NEG_INFINITY
-            && rs.events.frames_accepted > 1
+            && rs.gated_in > 1
         {
             rs.need_reacquire = true;
         }

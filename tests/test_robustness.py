@@ -1,0 +1,69 @@
+"""The operating envelope as a test (issue 10): a fixed-seed 40-draw subset of each adaptive
+controller's default envelope on the Rust plant, with the IBVS baseline given the same wrong
+camera (``ibvs-uncalibrated``) beside it. The full N = 300 figures are in docs/robustness.md.
+
+The issue's bar is 95 % success for both laws; it is not met yet (Leite–Lizarralde 66 %, 89 %
+without the joint-velocity criterion; Wang & Liu's robust law 23 %; docs/robustness.md). These
+tests pin what is achieved, so that a change that loses it fails: no run stops on an error,
+each law beats the baseline given the same wrong camera, and the Leite–Lizarralde success
+rate stays at its measured level."""
+
+from __future__ import annotations
+
+from collections import Counter
+from pathlib import Path
+
+from uvs.sweep import read_results, sweep
+from uvs.sweep.envelope import ENVELOPE_DIR
+
+N_DRAWS = 40
+
+
+def _run(tmp_path: Path, envelope, controller: str) -> tuple[list[dict], list[dict]]:
+    out = tmp_path / "r.parquet"
+    summary = sweep(
+        envelope,
+        n=N_DRAWS,
+        seed=1,
+        controllers=f"{controller},ibvs-uncalibrated",
+        out=out,
+        workers=2,
+    )
+    assert summary["accepted"] == N_DRAWS
+    rows = read_results(out).to_pylist()
+    mine = [r for r in rows if r["controller"] == controller]
+    base = [r for r in rows if r["controller"] == "ibvs-uncalibrated"]
+    assert len(mine) == len(base) == N_DRAWS
+    return mine, base
+
+
+def _rate(rows: list[dict]) -> float:
+    return sum(bool(r["success"]) for r in rows) / len(rows)
+
+
+def _describe(name: str, rows: list[dict]) -> str:
+    causes = Counter(
+        c.strip() for r in rows if not r["success"] for c in (r["cause"] or "?").split(",")
+    )
+    return f"{name}: {_rate(rows):.0%} success, failures by cause {dict(causes)}"
+
+
+def test_leite_succeeds_across_its_default_envelope(tmp_path):
+    mine, base = _run(tmp_path, "leite-translation", "leite")
+    info = f"{_describe('leite', mine)}; {_describe('ibvs-uncalibrated', base)}"
+    assert not [r for r in mine if r["status"] != "ok"], info
+    # measured 25/40 at seed 1 under the full criterion (joints within their position and
+    # velocity limits; 36/40 on rms and torques alone), docs/robustness.md; the issue's bar is 38/40
+    assert _rate(mine) >= 0.55, info
+    assert _rate(mine) > _rate(base) + 0.3, info
+
+
+def test_wang_liu_robust_law_never_aborts_across_its_default_envelope(tmp_path):
+    text = (ENVELOPE_DIR / "wang-liu-circle.toml").read_text()
+    text = text.replace("[params]\n", '[params]\ncontroller.law = { choice = ["robust"] }\n', 1)
+    env = tmp_path / "wl-robust.toml"
+    env.write_text(text)
+    mine, base = _run(tmp_path, env, "wang-liu")
+    info = f"{_describe('wang-liu', mine)}; {_describe('ibvs-uncalibrated', base)}"
+    assert all(r["status"] == "ok" for r in mine), info
+    assert _rate(mine) > _rate(base), info
