@@ -34,12 +34,9 @@ def test_overrides_merge_and_are_validated():
 @pytest.mark.parametrize(
     "name, limit",
     [
-        # the Rust plant stops joint_6 at its limit now (as PyBullet): Leite loses track there
-        pytest.param(
-            "leite-translation",
-            0.5,
-            marks=pytest.mark.xfail(reason="issue 10: law robustness", strict=False),
-        ),
+        # the Rust plant stops joints at their limits (as PyBullet); the robust Leite law keeps
+        # joint_6 inside them for the whole 40 s
+        ("leite-translation", 0.5),
         ("wang-liu-circle", 0.5),
     ],
 )

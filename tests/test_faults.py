@@ -70,10 +70,13 @@ CASES = {
 #: camera, t = 5.5-5.8 s) abort it. The repeated and future-stamped frame and the joint faults
 #: change nothing on either law (the safety layer withholds them: the runs equal the no-fault
 #: run).
+#: With the robust Leite law (merged since) the Rust plant passes 1 px of noise and the +300 px
+#: outlier; the 3-s occlusion still loses the track. The PyBullet marks stay (not strict) until
+#: those runs are measured one by one.
 FAILING: set[tuple[str, str, str]] = {
+    ("rust", "leite-translation", "marker_lost_3s"),
     *(
-        (plant, "leite-translation", case)
-        for plant in ("rust", "pybullet")
+        ("pybullet", "leite-translation", case)
         for case in ("marker_lost_3s", "noise_1px", "outlier_300px")
     ),
     *((plant, "wang-liu-circle", case) for plant in ("rust", "pybullet") for case in CASES),
