@@ -662,11 +662,7 @@ impl<R: SlotineLiRegressor<4>> LeiteController<R> {
             }
         }
         st.vision_ok = st.initialized && t - st.sample_time <= g.sample_timeout;
-        if st.vision_ok
-            && !rs.was_ok
-            && st.sample_time > f64::NEG_INFINITY
-            && rs.gated_in > 1
-        {
+        if st.vision_ok && !rs.was_ok && st.sample_time > f64::NEG_INFINITY && rs.gated_in > 1 {
             rs.need_reacquire = true;
         }
         if !st.vision_ok && rs.was_ok {
