@@ -3,7 +3,7 @@ controller's default envelope on the Rust plant, with the IBVS baseline given th
 camera (``ibvs-uncalibrated``) beside it. The full N = 300 figures are in docs/robustness.md.
 
 The issue's bar is 95 % success for both laws; it is not met yet (Leite–Lizarralde 66 %, 89 %
-without the joint-velocity criterion; Wang & Liu's robust law 23 %; docs/robustness.md). These
+without the joint-velocity criterion; Wang & Liu's robust law 17 %; docs/robustness.md). These
 tests pin what is achieved, so that a change that loses it fails: no run stops on an error,
 each law beats the baseline given the same wrong camera, and the Leite–Lizarralde success
 rate stays at its measured level."""
