@@ -519,6 +519,42 @@ fn check_points(arg: &'static str, k: usize, v: &[Vector2<f64>]) -> Result<()> {
     Ok(())
 }
 
+/// The terms both adaptive laws compute the same way after the nominal references: q̈_r as the
+/// dirty derivative of q̇_r (backward Euler of s/(τ s + 1)), the potential of eq. (26) and its
+/// gradient, and the image part of the torque, eq. (34). Returns q̈_r.
+fn shared_terms(
+    model: &WangLiuModel,
+    d: &mut WangLiuData,
+    th: &Theta,
+    dt: f64,
+    dims: Dims,
+) -> JointVector {
+    let g = &model.gains;
+    let mut qddot_r = JointVector::zeros();
+    if d.has_prev {
+        let tau = model.qddot_r_tau;
+        for j in 0..dims.n {
+            qddot_r[j] = (tau * d.qddot_r[j] + (d.r.qdot_r[j] - d.prev_qdot_r[j])) / (tau + dt);
+        }
+    }
+    // Eq. (26).
+    d.p = singularity_measure(th);
+    d.grad_u = potential_gradient(&model.potential, th);
+    d.grad_u_norm = d.grad_u.norm();
+    // Eq. (34), image part.
+    d.tau_img = image_feedback_torque(
+        &d.r.q_hat,
+        &d.r.h_hat,
+        &d.r.s_q,
+        &g.k1,
+        g.k2,
+        g.k3,
+        d.grad_u_norm,
+        dims,
+    );
+    qddot_r
+}
+
 impl WangLiu {
     /// Builds the controller from a validated model and the initial estimate θ̂(0).
     pub fn new(model: WangLiuModel, theta0: Theta) -> Result<Self> {
@@ -621,31 +657,7 @@ impl WangLiu {
             d.e[i] = projection_error(&th, m34, &inp.x[i], &inp.y[i]);
         }
 
-        // q̈_r: dirty derivative of q̇_r (backward Euler of s/(τ s + 1)).
-        let mut qddot_r = JointVector::zeros();
-        if d.has_prev {
-            let tau = self.model.qddot_r_tau;
-            for j in 0..n {
-                qddot_r[j] = (tau * d.qddot_r[j] + (d.r.qdot_r[j] - d.prev_qdot_r[j])) / (tau + dt);
-            }
-        }
-
-        // Eq. (26).
-        d.p = singularity_measure(&th);
-        d.grad_u = potential_gradient(&self.model.potential, &th);
-        d.grad_u_norm = d.grad_u.norm();
-
-        // Eq. (34), image part.
-        d.tau_img = image_feedback_torque(
-            &d.r.q_hat,
-            &d.r.h_hat,
-            &d.r.s_q,
-            &g.k1,
-            g.k2,
-            g.k3,
-            d.grad_u_norm,
-            dims,
-        );
+        let qddot_r = shared_terms(&self.model, d, &th, dt, dims);
 
         // Eq. (32).
         let w = d.r.pinv.apply_projector(&d.r.q_hat, &(d.r.h_hat * g.k3));
@@ -754,26 +766,7 @@ impl WangLiu {
             all_dead &= ez == Vector2::zeros();
             w_b1_e += projection_error_term(&inp.x[i], &inp.y[i], &ez, &g.b1);
         }
-        let mut qddot_r = JointVector::zeros();
-        if d.has_prev {
-            let tau = self.model.qddot_r_tau;
-            for j in 0..n {
-                qddot_r[j] = (tau * d.qddot_r[j] + (d.r.qdot_r[j] - d.prev_qdot_r[j])) / (tau + dt);
-            }
-        }
-        d.p = singularity_measure(&th);
-        d.grad_u = potential_gradient(&self.model.potential, &th);
-        d.grad_u_norm = d.grad_u.norm();
-        d.tau_img = image_feedback_torque(
-            &d.r.q_hat,
-            &d.r.h_hat,
-            &d.r.s_q,
-            &g.k1,
-            g.k2,
-            g.k3,
-            d.grad_u_norm,
-            dims,
-        );
+        let qddot_r = shared_terms(&self.model, d, &th, dt, dims);
         let mut y_h = Theta::zeros();
         let mut l_t_sq = Theta::zeros();
         if self.robust.printed_terms && !regularised {
