@@ -340,6 +340,19 @@ impl ReferenceFilter {
             (u - prev_u) / dt
         }
     }
+
+    /// The pair `(θ̇_r, θ̈_r)` the torque law takes: the filter's output `filtered` (or `u`
+    /// itself when `T = 0`) and its [`ReferenceFilter::acceleration`].
+    pub fn references(
+        &self,
+        u: &Vector4<f64>,
+        filtered: &Vector4<f64>,
+        prev_u: &Vector4<f64>,
+        dt: f64,
+    ) -> (Vector4<f64>, Vector4<f64>) {
+        let dq_r = if self.tau > 0.0 { *filtered } else { *u };
+        (dq_r, self.acceleration(u, &dq_r, prev_u, dt))
+    }
 }
 
 /// The Leite–Lizarralde controller: immutable gains and camera convention, a dynamics regressor,
@@ -526,15 +539,10 @@ impl<R: SlotineLiRegressor<4>> LeiteController<R> {
             };
         }
 
-        let filter = ReferenceFilter {
+        let (dq_r, ddq_r) = ReferenceFilter {
             tau: g.ref_filter_tau,
-        };
-        let dq_r = if g.ref_filter_tau > 0.0 {
-            st.dq_r
-        } else {
-            st.u
-        };
-        let ddq_r = filter.acceleration(&st.u, &dq_r, &prev_u, dt);
+        }
+        .references(&st.u, &st.dq_r, &prev_u, dt);
         let mut tau = torque_law(
             &mut self.regressor,
             theta,

@@ -765,15 +765,10 @@ impl<R: SlotineLiRegressor<4>> LeiteController<R> {
             rs.events.adaptation_frozen_steps += 1;
         }
 
-        let filter = ReferenceFilter {
+        let (dq_r, ddq_r) = ReferenceFilter {
             tau: g.ref_filter_tau,
-        };
-        let dq_r = if g.ref_filter_tau > 0.0 {
-            st.dq_r
-        } else {
-            st.u
-        };
-        let ddq_r = filter.acceleration(&st.u, &dq_r, &prev_u, dt);
+        }
+        .references(&st.u, &st.dq_r, &prev_u, dt);
         let mut tau = match torque_law(
             &mut self.regressor,
             theta,
