@@ -10,6 +10,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 from rerun.chunk import RrdReader
 
@@ -218,13 +219,41 @@ def test_sigint_stops_a_pybullet_run_with_partial_results(tmp_path):
     assert 0 < len(data["t"]) and info["metrics"]["steps"] < 600_000
 
 
-def test_sigint_stops_a_rust_run(tmp_path):
+def test_sigint_stops_a_rust_run_with_partial_results(tmp_path):
+    logs, metrics = tmp_path / "run.parquet", tmp_path / "m.json"
+    args = ["run", "wang-liu-circle", "--plant", "rust", "--duration", "3000"]
     code, dt, out, err, rrd = _interrupt(
-        ["run", "wang-liu-circle", "--plant", "rust", "--duration", "3000"], tmp_path, 3.0
+        [*args, "--logs", str(logs), "--metrics", str(metrics)], tmp_path, 3.0
     )
     assert code == 130, err
-    assert dt < 0.5, dt
-    assert "Traceback" not in err and "PanicException" not in err
-    assert err.strip().splitlines()[-1].startswith("uvs: interrupted")
+    assert dt < 1.0, dt  # the run stops within a chunk (0.1 s); then the outputs are written
+    assert "Traceback" not in err and "KeyboardInterrupt" not in err, err
+    assert "PanicException" not in err
+    assert err.strip().splitlines()[-1].startswith("uvs: interrupted at t = "), err
+    # the summary of what was simulated, on stdout
+    head = out.splitlines()[0]
+    assert head.startswith("wang-liu-circle on the rust plant, ") and head.endswith(
+        "of 3000 s simulated (interrupted: partial results):"
+    ), out
+    assert out.splitlines()[-1].split(None, 2)[:2] == ["success", "NO:"], out
+    m = json.loads(metrics.read_text())
+    assert m["interrupted"] is True and m["success"] is False
+    assert 0 < m["steps"] < 3_000_000 and m["simulated_s"] == pytest.approx(m["steps"] * 1e-3)
+    assert m["aborted_at_s"] == pytest.approx(m["simulated_s"])
+    assert m["failure_reason"].startswith(f"aborted at t = {m['aborted_at_s']:.3f} s: interrupted")
+    assert m["rms_px_last"] is None  # stopped long before the last 20 %
+    assert m["max_abs_torque"] > 0 and m["frames"] > 0 and m["wall_s"] > 0
+    # the logs of every period simulated, up to the interruption
+    from uvs.results import load_logs
+
+    data, info = load_logs(logs)
+    assert info["plant"] == "rust" and info["metrics"]["interrupted"] is True
+    every = uvs.scenarios.load("wang-liu-circle")["log_every"]
+    assert len(data["t"]) == -(-m["steps"] // every)
+    assert data["t"][0] == 0.0 and data["t"][-1] < m["aborted_at_s"]
+    assert np.all(np.isfinite(data["q"])) and data["q"].shape == (len(data["t"]), 4)
+    # a valid recording holding the run's series and the interruption
     _verify(rrd)
+    assert rrd.stat().st_size > 10_000
     assert any("interrupted" in e for e in _events(rrd))
+

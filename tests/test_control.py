@@ -62,6 +62,75 @@ def test_miscalibrated_baseline_is_measurably_worse():
     assert calibrated["rms_px_last"] < base["rms_px_last"]
 
 
+#: Ctrl-C (a SIGINT sent to the process itself after 1.5 s) during `uvs.run_rust`, then a
+#: signal handler that raises something else (a timeout), in a fresh interpreter.
+_INTERRUPT = """
+import json, os, signal, sys, threading, time
+import numpy as np
+import uvs
+
+sent = []
+
+
+def sigint():
+    sent.append(time.monotonic())
+    os.kill(os.getpid(), signal.SIGINT)
+
+
+threading.Timer(1.5, sigint).start()
+try:
+    uvs.run_rust("wang-liu-circle", 3000.0)
+    sys.exit("not interrupted")
+except uvs.RunInterrupted as stop:
+    latency = time.monotonic() - sent[0]
+    assert isinstance(stop, KeyboardInterrupt)
+    logs, m = stop.logs, stop.metrics
+    full, _ = uvs.run_rust("wang-liu-circle", m["steps"] * 1e-3)
+    same = all(np.array_equal(logs[k], full[k]) for k in full)
+    out = {"latency": latency, "message": str(stop), "same": same, "rows": len(logs["t"])}
+    out.update({k: m[k] for k in ("steps", "success", "interrupted", "aborted_at_s",
+                                   "failure_reason", "rms_px_last")})
+
+
+def timeout(signum, frame):
+    raise TimeoutError("run took too long")
+
+
+signal.signal(signal.SIGALRM, timeout)
+signal.setitimer(signal.ITIMER_REAL, 0.5)
+t0 = time.monotonic()
+try:
+    uvs.run_rust("wang-liu-circle", 3000.0)
+except TimeoutError as exc:
+    out["timeout"] = [str(exc), time.monotonic() - t0]
+print(json.dumps(out))
+"""
+
+
+def test_ctrl_c_stops_run_rust_with_the_partial_results():
+    import subprocess
+    import sys
+
+    r = subprocess.run(
+        [sys.executable, "-c", _INTERRUPT], capture_output=True, text=True, timeout=300
+    )
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)
+    assert out["latency"] < 0.5, out  # one chunk is about 0.1 s of wall time
+    assert out["interrupted"] is True and out["success"] is False
+    assert 0 < out["steps"] < 3_000_000
+    assert out["aborted_at_s"] == pytest.approx(out["steps"] * 1e-3)
+    t = out["aborted_at_s"]
+    assert out["failure_reason"] == f"aborted at t = {t:.3f} s: interrupted (Ctrl-C)"
+    assert out["message"].startswith(f"interrupted at t = {t:.3f} s")
+    assert out["rms_px_last"] is None
+    # the partial logs are exactly those of a run of the simulated length
+    assert out["rows"] == -(-out["steps"] // 10) and out["same"] is True
+    # another exception raised by a signal handler propagates as it is, as promptly
+    msg, seconds = out["timeout"]
+    assert msg == "run took too long" and seconds < 1.0
+
+
 def test_controller_classes_check_their_kind():
     assert uvs.LeiteController().controller_kind == "leite"
     assert uvs.WangLiuController().points == 1

@@ -249,6 +249,10 @@ class WangLiuKinematics:
 # --- sim (crates/uvs-py/src/sim.rs) ---
 class ControllerError(RuntimeError): ...
 
+class RunInterrupted(KeyboardInterrupt):
+    logs: dict[str, F64Array]
+    metrics: dict[str, float | int | bool | str | None]
+
 class Scenario:
     @staticmethod
     def from_json(text: str) -> Scenario: ...

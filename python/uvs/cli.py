@@ -18,8 +18,10 @@ progress, diagnostics and errors to stderr. Errors are one line, ``uvs: error: .
 ``uvs run`` and ``uvs demo`` exit 0 when the run meets the scenario's ``[success]`` criterion and
 1 when it does not (the summary's last line says why: every failed criterion, or the error that
 stopped the run).
-Output paths are checked before a run starts. Ctrl-C stops a run: exit 130, no traceback (a
-PyBullet run stops within a step and still writes its partial metrics, logs and recording).
+Output paths are checked before a run starts. Ctrl-C stops a run on either plant: exit 130, no
+traceback, and the partial results (the summary, ``--json``, ``--metrics``, ``--logs`` and
+``--save`` of what was simulated, ``success`` false, ``interrupted`` true). A PyBullet run stops
+within a control step, a Rust-plant run within one chunk of about 0.1 s of wall time.
 ``--viewer`` and ``--serve`` need the PyBullet plant (a Rust-plant run is over before a viewer
 could show it); ``--save`` works on both (a Rust-plant recording holds its logged time series
 and the moving arm).
@@ -115,7 +117,7 @@ SUMMARY_KEYS = (
     ("joints_within_limits", "joints within their position and velocity limits"),
     ("min_joint_margin", "closest approach to a joint limit (rad)"),
     ("steps", "control periods run"),
-    ("aborted_at_s", "the run stopped on an error at (s)"),
+    ("aborted_at_s", "the run stopped early (an error or Ctrl-C) at (s)"),
     ("frames", "camera frames"),
     ("frames_lost", "frames without the marker"),
     ("frames_dropped", "frames dropped by the camera"),
@@ -126,10 +128,13 @@ SUMMARY_KEYS = (
 
 def _summary(metrics: dict) -> str:
     head = f"{metrics['scenario']} on the {metrics['plant']} plant"
-    if metrics.get("duration_s") is not None:
-        head += f", {metrics['duration_s']:g} s simulated"
     if metrics.get("interrupted"):
-        head += " (interrupted: partial results)"
+        head += f", {metrics['simulated_s']:.3f} s"
+        if metrics.get("duration_s") is not None:
+            head += f" of {metrics['duration_s']:g} s"
+        head += " simulated (interrupted: partial results)"
+    elif metrics.get("duration_s") is not None:
+        head += f", {metrics['duration_s']:g} s simulated"
     lines = [head + ":"]
     for k, label in SUMMARY_KEYS:  # key (as in --json / --metrics), value, meaning
         if k in metrics:
@@ -185,31 +190,6 @@ def _stdout_to_stderr():
         os.close(saved)
 
 
-def _run_rust(sc: dict, args) -> tuple[dict, dict]:
-    """The Rust-plant run on a worker thread: the main thread stays responsive to Ctrl-C (the
-    run itself cannot be stopped from Python; the process exits without waiting for it)."""
-    import threading
-
-    from uvs.control import run_rust
-
-    out: dict = {}
-
-    def work():
-        try:
-            out["result"] = run_rust(sc, args.duration)
-        except BaseException as exc:  # re-raised in the main thread
-            out["error"] = exc
-
-    th = threading.Thread(target=work, name="uvs-rust-run", daemon=True)
-    th.start()
-    while th.is_alive():
-        th.join(0.05)
-    if "error" in out:
-        raise out["error"]
-    logs, metrics = out["result"]
-    return logs, dict(metrics)
-
-
 def _rust_recording(path: str, sc: dict):
     """The Rerun recording of a Rust-plant run, opened before the run (so that Ctrl-C only has to
     close it): the static scene now, the logs (`Dashboard.log_logs`: the dashboard's time series
@@ -232,24 +212,26 @@ def _run(sc: dict, args, *, plant: str) -> dict:
     logs = None
     interrupted = False
     if plant == "rust":
+        from uvs.control import RunInterrupted, run_rust
+
         dash = _rust_recording(args.save, sc) if args.save else None
         try:
-            logs, metrics = _run_rust(sc, args)
-        except KeyboardInterrupt:
-            if dash is not None:
-                dash.log_event(0.0, "interrupted (Ctrl-C) before the run returned", level="WARN")
-                dash.close()
-            print("uvs: interrupted (the Rust plant returns no partial results)", file=sys.stderr)
-            raise _Interrupted from None
+            logs, metrics = run_rust(sc, duration)
+        except RunInterrupted as stop:  # Ctrl-C: the results of what was simulated
+            logs, metrics = stop.logs, stop.metrics
+            interrupted = True
         except BaseException:
             if dash is not None:
                 dash.close()
             raise
+        metrics = dict(metrics)
         metrics["duration_s"] = duration if duration is not None else sc["duration_s"]
         if dash is not None:
             with dash:
                 joints = sc["robot"].get("active_joints")
                 dash.log_logs(logs, kind=sc["controller"]["kind"], joints=joints)
+                if interrupted:
+                    dash.log_event(metrics["aborted_at_s"], "interrupted (Ctrl-C)", level="WARN")
             metrics["recording"] = args.save
     else:
         with _stdout_to_stderr():
@@ -269,6 +251,7 @@ def _run(sc: dict, args, *, plant: str) -> dict:
             )
         interrupted = bool(metrics.get("interrupted"))
     metrics = {"scenario": sc["name"], "plant": plant, **metrics}
+    metrics["simulated_s"] = metrics["steps"] * float(sc.get("dt", 1e-3))
     if args.logs:
         from uvs.results import save_logs
 
@@ -285,6 +268,10 @@ def _run(sc: dict, args, *, plant: str) -> dict:
         print(_summary(metrics))
     sys.stdout.flush()
     if interrupted:
+        print(
+            f"uvs: interrupted at t = {metrics['simulated_s']:.3f} s: partial results above",
+            file=sys.stderr,
+        )
         raise _Interrupted
     return metrics
 
@@ -590,8 +577,8 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def entry() -> None:
-    """Console entry point: on Ctrl-C exit at once with 130, without waiting for a Rust run
-    still going on its worker thread (nor printing a traceback)."""
+    """Console entry point: on Ctrl-C exit at once with 130, without a traceback nor waiting
+    for the interpreter's teardown."""
     code = main()
     sys.stdout.flush()
     sys.stderr.flush()

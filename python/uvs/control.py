@@ -21,6 +21,11 @@ from uvs import _core, scenarios
 ControllerError = _core.ControllerError
 ControllerError.__module__ = "uvs"
 
+#: Raised by :func:`run_rust` on Ctrl-C (a subclass of KeyboardInterrupt): its ``logs`` and
+#: ``metrics`` attributes hold the results of what was simulated.
+RunInterrupted = _core.RunInterrupted
+RunInterrupted.__module__ = "uvs"
+
 
 class ScenarioController:
     """One scenario's controller (1 kHz, allocation-free in Rust).
@@ -146,7 +151,21 @@ def run_rust(scenario: str | Path | Mapping, duration: float | None = None):
     observer_error) to arrays with one row per logged step.
 
     ``duration`` (default: the scenario's ``duration_s``) must cover at least one control period
-    and at most ``uvs.scenarios.MAX_STEPS`` of them (``ValueError`` naming it otherwise)."""
+    and at most ``uvs.scenarios.MAX_STEPS`` of them (``ValueError`` naming it otherwise). The
+    logs grow with the run (one row every ``log_every`` periods), nothing is allocated up front.
+
+    Ctrl-C (SIGINT, in the main thread) stops the run within about 0.1 s and raises
+    :class:`RunInterrupted`, a ``KeyboardInterrupt`` whose ``logs`` and ``metrics`` hold the
+    results of what was simulated: ``interrupted`` True, ``success`` False, ``steps`` the periods
+    run, ``aborted_at_s`` the simulated time reached and ``failure_reason`` ``"aborted at t = …
+    s: interrupted (Ctrl-C)"`` (the conventions of an interrupted PyBullet run). Uncaught, it
+    stops a script like any Ctrl-C::
+
+        try:
+            logs, metrics = uvs.run_rust("wang-liu-circle", 600.0)
+        except uvs.RunInterrupted as stop:
+            logs, metrics = stop.logs, stop.metrics
+    """
     sc = scenarios.load(scenario)
     scenarios.run_steps(sc, duration)
     return _core.sim_run(scenarios.native(sc), scenarios.urdf_text(sc), duration)
@@ -156,6 +175,7 @@ __all__ = [
     "ControllerError",
     "IbvsController",
     "LeiteController",
+    "RunInterrupted",
     "ScenarioController",
     "WangLiuController",
     "run_rust",

@@ -7,9 +7,9 @@
 
 use crate::convert::{core_err, fixed_vector, to_py_dmatrix};
 use nalgebra::Vector2;
-use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray2};
+use numpy::{IntoPyArray, PyArray1, PyArrayMethods, PyReadonlyArray2};
 use pyo3::create_exception;
-use pyo3::exceptions::{PyRuntimeError, PyValueError};
+use pyo3::exceptions::{PyKeyboardInterrupt, PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList, PyTuple};
 use uvs_core::control::servo::Events;
@@ -19,6 +19,13 @@ use uvs_core::sim::metrics::{Metrics, MetricsAccumulator};
 use uvs_core::sim::runner::{self, ScenarioController};
 use uvs_core::sim::scenario::{Scenario, SuccessConfig};
 use uvs_core::wang_liu::N_MAX;
+
+create_exception!(
+    _core,
+    RunInterrupted,
+    PyKeyboardInterrupt,
+    "A Rust-plant run stopped by Ctrl-C: `logs` and `metrics` hold what was simulated."
+);
 
 create_exception!(
     _core,
@@ -595,9 +602,43 @@ impl PyFaultInjector {
     }
 }
 
+/// Wall time of one chunk of a Rust-plant run between two checks for signals (Ctrl-C).
+const CHUNK_WALL_S: f64 = 0.1;
+
+/// The logs of a run as {name: array}: `(rows,)` for one-column channels, `(rows, width)`
+/// otherwise. The arrays take the runner's buffers over (no copy).
+fn logs_dict<'py>(py: Python<'py>, channels: Vec<runner::Channel>) -> PyResult<Bound<'py, PyDict>> {
+    let logs = PyDict::new(py);
+    let rows = channels
+        .iter()
+        .find(|c| c.name == "t")
+        .map_or(0, |t| t.data.len());
+    for c in channels {
+        let (name, width) = (c.name, c.width);
+        let arr = if width == 1 {
+            numpy::ndarray::Array1::from_vec(c.data)
+                .into_pyarray(py)
+                .into_any()
+        } else {
+            numpy::ndarray::Array2::from_shape_vec((rows, width), c.data)
+                .map_err(|e| PyRuntimeError::new_err(format!("logs: {name}: {e}")))?
+                .into_pyarray(py)
+                .into_any()
+        };
+        logs.set_item(name, arr)?;
+    }
+    Ok(logs)
+}
+
 /// Runs a scenario on the Rust plant: (logs {name: (rows, width) array}, metrics dict). A run
 /// that stops on an error mid-run still returns its logs and metrics (`success` False,
 /// `aborted_at_s`, `error`).
+///
+/// The run goes in chunks of about 0.1 s of wall time, without the GIL; between chunks the
+/// signal handlers run. When one raises `KeyboardInterrupt` (Ctrl-C), the run stops there and
+/// `RunInterrupted` (a `KeyboardInterrupt`) is raised with the partial results as its `logs`
+/// and `metrics` attributes (`success` False, `interrupted` True, `aborted_at_s` the simulated
+/// time reached); any other exception a handler raises propagates as it is.
 #[pyfunction]
 #[pyo3(signature = (scenario, urdf, duration=None))]
 fn sim_run<'py>(
@@ -619,8 +660,8 @@ fn sim_run<'py>(
             )));
         }
     }
-    let out = py
-        .detach(|| runner::run(&s, urdf, duration))
+    let mut run = py
+        .detach(|| runner::Runner::new(&s, urdf, duration))
         .map_err(|e| match e {
             uvs_core::UvsError::Model(_) => core_err(e),
             uvs_core::UvsError::Domain {
@@ -628,19 +669,49 @@ fn sim_run<'py>(
             } => core_err(e),
             e => ControllerError::new_err(e.to_string()),
         })?;
-    let logs = PyDict::new(py);
-    let rows = out.channel("t").map_or(0, |t| t.data.len());
-    for c in &out.channels {
-        let arr = to_py_dmatrix(py, rows, c.width, &c.data);
-        let arr = if c.width == 1 {
-            arr.reshape([rows])?.into_any()
-        } else {
-            arr.into_any()
-        };
-        logs.set_item(c.name, arr)?;
+    // Chunk lengths adapt to the law's cost so that each takes about CHUNK_WALL_S; the results
+    // do not depend on them (`Runner::advance`).
+    let mut chunk: usize = 64;
+    let mut signal: Option<PyErr> = None;
+    loop {
+        let t0 = std::time::Instant::now();
+        if py.detach(|| run.advance(chunk)) {
+            break;
+        }
+        let el = t0.elapsed().as_secs_f64().max(1e-6);
+        let scale = (CHUNK_WALL_S / el).clamp(0.25, 4.0);
+        chunk = ((chunk as f64 * scale) as usize).clamp(1, 1 << 20);
+        if let Err(e) = py.check_signals() {
+            let what = if e.is_instance_of::<PyKeyboardInterrupt>(py) {
+                "interrupted (Ctrl-C)".to_string()
+            } else {
+                format!("interrupted ({})", e.value(py))
+            };
+            run.stop(&what);
+            signal = Some(e);
+            break;
+        }
     }
+    let dt = s.dt;
+    let out = run.finish();
     let md = metrics_dict(py, &out.metrics)?;
-    PyTuple::new(py, [logs.into_any(), md.into_any()])
+    md.set_item("interrupted", signal.is_some())?;
+    let logs = logs_dict(py, out.channels)?;
+    match signal {
+        None => PyTuple::new(py, [logs.into_any(), md.into_any()]),
+        Some(e) if e.is_instance_of::<PyKeyboardInterrupt>(py) => {
+            let t = out.metrics.steps as f64 * dt;
+            let exc = RunInterrupted::new_err(format!(
+                "interrupted at t = {t:.3} s (partial results: .logs, .metrics)"
+            ));
+            let v = exc.value(py);
+            v.setattr("logs", logs)?;
+            v.setattr("metrics", md)?;
+            exc.set_cause(py, Some(e));
+            Err(exc)
+        }
+        Some(e) => Err(e),
+    }
 }
 
 /// The Rust plant of a scenario driven open loop by the torque rows `tau` (steps, n) from the
@@ -714,6 +785,7 @@ fn gen3_seed_to_urdf(theta: &Bound<'_, PyAny>) -> PyResult<[f64; 4]> {
 
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("ControllerError", m.py().get_type::<ControllerError>())?;
+    m.add("RunInterrupted", m.py().get_type::<RunInterrupted>())?;
     m.add_class::<PyScenario>()?;
     m.add_class::<SimController>()?;
     m.add_class::<SimMetrics>()?;

@@ -385,7 +385,9 @@ impl ScenarioController {
     }
 }
 
-/// Largest number of control steps a run may have (a 1-hour run at 10 kHz).
+/// Largest number of control steps a run may have (a 10-hour run at 1 kHz, one hour at 10 kHz).
+/// The logs grow with the run (one row every `log_every` periods), so this bounds their memory
+/// too; the Python front end (`uvs.scenarios.MAX_STEPS`) is stricter.
 pub const MAX_STEPS: usize = 36_000_000;
 
 /// Runs `scenario` on the Rust plant built from `urdf` (the text of its URDF) for `duration`
@@ -395,7 +397,7 @@ pub fn run(scenario: &Scenario, urdf: &str, duration: Option<f64>) -> Result<Run
 }
 
 /// [`run`] with the laws of `registry`; `log = false` keeps the metrics only (batch sweeps).
-/// Allocates the logs up front; the loop itself calls only allocation-free code.
+/// One [`Runner`] advanced to the end in a single call.
 ///
 /// Errors before the run (an invalid scenario or duration, a law that cannot be built) are
 /// returned as `Err`. An error *during* the run (the law gives up, the plant's state becomes
@@ -408,92 +410,260 @@ pub fn run_with(
     registry: &Registry,
     log: bool,
 ) -> Result<RunOutput> {
-    let s = scenario;
-    let duration = duration.unwrap_or(s.duration_s);
-    if !(duration.is_finite() && duration > 0.0) {
-        return Err(UvsError::Domain {
-            arg: "duration",
-            reason: "must be positive",
-        });
-    }
-    let dt = s.dt;
-    let steps_f = (duration / dt).round();
-    if steps_f < 1.0 {
-        return Err(UvsError::Domain {
-            arg: "duration",
-            reason: "shorter than one control period",
-        });
-    }
-    if steps_f > MAX_STEPS as f64 {
-        return Err(UvsError::Domain {
-            arg: "duration",
-            reason: "more than 36,000,000 control periods",
-        });
-    }
-    let steps = steps_f as usize;
-    let mut ctl = ScenarioController::with_registry(s, urdf, registry)?;
-    let n = ctl.dof();
-    let mut plant = Plant::new(
-        ctl.model().clone(),
-        s.robot.tip(),
-        ctl.marker_corners(),
-        s.robot.damping,
-        s.robot.payload_kg,
-        ctl.q0(),
-    )?;
-    let c = &s.camera;
-    let mut camsim = CameraSim::new(*ctl.camera(), c.rate_hz, c.latency_s, c.noise_px, s.seed)?
-        .with_drop_rate(c.drop_rate)?;
-    let mut faults = ctl.fault_injector()?;
-    let features = ctl.features();
-    let feat_w = features.width();
-    let est_w = ctl.estimate_names().len();
-    let mut acc = ctl.metrics_accumulator(steps, &s.success)?;
-    let last_from = acc.last_from();
+    let mut r = Runner::with_registry(scenario, urdf, duration, registry, log)?;
+    r.advance(usize::MAX);
+    Ok(r.finish())
+}
 
-    let n_log = if log { steps / s.log_every + 1 } else { 0 };
-    let mk = |name: &'static str, width: usize| Channel {
-        name,
-        width,
-        data: Vec::with_capacity(n_log * width),
-    };
-    let mut ch = [
-        mk("t", 1),
-        mk("q", n),
-        mk("dq", n),
-        mk("tau", n),
-        mk("features", feat_w),
-        mk("desired", feat_w),
-        mk("error_px", 1),
-        mk("area_error", 1),
-        mk("estimates", est_w),
-        mk("estimate_error", 1),
-        mk("lyapunov", 1),
-        mk("vision_ok", 1),
-        mk("corners", 8),
-        mk("observer_error", 2),
-    ];
-    let wall = Instant::now();
-    // An error inside the loop ends the run, recorded (not returned).
-    macro_rules! or_abort {
-        ($e:expr, $step:expr, $t:expr) => {
-            match $e {
-                Ok(v) => v,
-                Err(err) => {
-                    acc.abort($step, $t, &err.to_string());
-                    break;
-                }
-            }
-        };
+/// Names of the logged channels, in the order of [`RunOutput::channels`].
+pub const CHANNELS: [&str; 14] = [
+    "t",
+    "q",
+    "dq",
+    "tau",
+    "features",
+    "desired",
+    "error_px",
+    "area_error",
+    "estimates",
+    "estimate_error",
+    "lyapunov",
+    "vision_ok",
+    "corners",
+    "observer_error",
+];
+
+/// One closed loop on the Rust plant, advanced a chunk of periods at a time: a caller can stop
+/// between chunks (the Python binding checks for Ctrl-C there) and still [`Runner::finish`]
+/// with the logs and metrics of what was simulated. Chunking does not change the results: any
+/// sequence of [`Runner::advance`] calls gives, bit for bit, the logs and metrics of one call.
+///
+/// The logs grow with the run: each `advance` reserves the rows it will log (one every
+/// `log_every` periods) before its loop starts, so memory is proportional to what was
+/// simulated and the periods themselves allocate nothing. A metrics-only runner (`log =
+/// false`) allocates no logs at all.
+pub struct Runner {
+    ctl: ScenarioController,
+    plant: Plant,
+    camsim: CameraSim,
+    faults: FaultInjector,
+    acc: MetricsAccumulator,
+    channels: [Channel; 14],
+    features: Features,
+    n: usize,
+    dt: f64,
+    duration: f64,
+    log_every: usize,
+    log: bool,
+    steps: usize,
+    step: usize,
+    last_from: usize,
+    stopped: bool,
+    started: Option<Instant>,
+}
+
+impl Runner {
+    /// A run of `scenario` with the built-in laws and logs (see [`run`]).
+    pub fn new(scenario: &Scenario, urdf: &str, duration: Option<f64>) -> Result<Self> {
+        Self::with_registry(scenario, urdf, duration, &Registry::builtin(), true)
     }
-    for step in 0..steps {
-        let t = step as f64 * dt;
-        let logging = log && step % s.log_every == 0;
+
+    /// A run of `scenario` for `duration` s (default: the scenario's) with the laws of
+    /// `registry`; `log = false` keeps the metrics only. Errors as [`run_with`]'s before the run.
+    pub fn with_registry(
+        scenario: &Scenario,
+        urdf: &str,
+        duration: Option<f64>,
+        registry: &Registry,
+        log: bool,
+    ) -> Result<Self> {
+        let s = scenario;
+        let duration = duration.unwrap_or(s.duration_s);
+        if !(duration.is_finite() && duration > 0.0) {
+            return Err(UvsError::Domain {
+                arg: "duration",
+                reason: "must be positive",
+            });
+        }
+        let dt = s.dt;
+        let steps_f = (duration / dt).round();
+        if steps_f < 1.0 {
+            return Err(UvsError::Domain {
+                arg: "duration",
+                reason: "shorter than one control period",
+            });
+        }
+        if steps_f > MAX_STEPS as f64 {
+            return Err(UvsError::Domain {
+                arg: "duration",
+                reason: "more than 36,000,000 control periods",
+            });
+        }
+        let steps = steps_f as usize;
+        let ctl = ScenarioController::with_registry(s, urdf, registry)?;
+        let n = ctl.dof();
+        let plant = Plant::new(
+            ctl.model().clone(),
+            s.robot.tip(),
+            ctl.marker_corners(),
+            s.robot.damping,
+            s.robot.payload_kg,
+            ctl.q0(),
+        )?;
+        let c = &s.camera;
+        let camsim = CameraSim::new(*ctl.camera(), c.rate_hz, c.latency_s, c.noise_px, s.seed)?
+            .with_drop_rate(c.drop_rate)?;
+        let faults = ctl.fault_injector()?;
+        let features = ctl.features();
+        let feat_w = features.width();
+        let est_w = ctl.estimate_names().len();
+        let acc = ctl.metrics_accumulator(steps, &s.success)?;
+        let last_from = acc.last_from();
+        let widths = [1, n, n, n, feat_w, feat_w, 1, 1, est_w, 1, 1, 1, 8, 2];
+        let channels = std::array::from_fn(|i| Channel {
+            name: CHANNELS[i],
+            width: widths[i],
+            data: Vec::new(),
+        });
+        Ok(Runner {
+            ctl,
+            plant,
+            camsim,
+            faults,
+            acc,
+            channels,
+            features,
+            n,
+            dt,
+            duration,
+            log_every: s.log_every,
+            log,
+            steps,
+            step: 0,
+            last_from,
+            stopped: false,
+            started: None,
+        })
+    }
+
+    /// Control periods of the whole run.
+    pub fn steps(&self) -> usize {
+        self.steps
+    }
+
+    /// Control periods run so far.
+    pub fn steps_done(&self) -> usize {
+        self.step
+    }
+
+    /// Simulated time so far (s).
+    pub fn t(&self) -> f64 {
+        self.step as f64 * self.dt
+    }
+
+    /// Whether the run is over: every period run, or stopped by an error or [`Runner::stop`].
+    pub fn is_done(&self) -> bool {
+        self.stopped || self.step >= self.steps
+    }
+
+    /// Runs up to `max_steps` more periods (fewer at the end of the run, or when an error stops
+    /// it). Returns whether the run is over.
+    pub fn advance(&mut self, max_steps: usize) -> bool {
+        if self.is_done() {
+            return true;
+        }
+        self.started.get_or_insert_with(Instant::now);
+        let end = self.steps.min(self.step.saturating_add(max_steps));
+        if self.log {
+            // rows logged in [step, end): the multiples of log_every
+            let k = self.log_every;
+            let rows = end.div_ceil(k) - self.step.div_ceil(k);
+            for c in &mut self.channels {
+                c.data.reserve(rows * c.width);
+            }
+        }
+        while self.step < end {
+            let step = self.step;
+            let t = step as f64 * self.dt;
+            if let Err(err) = self.period(step, t) {
+                self.acc.abort(step, t, &err.to_string());
+                self.stopped = true;
+                break;
+            }
+            self.step += 1;
+        }
+        self.is_done()
+    }
+
+    /// Ends the run before its end (e.g. on Ctrl-C): the metrics then cover the periods run,
+    /// with `aborted_at_s` the simulated time reached, `error = reason` and `success = false`.
+    /// Does nothing once the run is over.
+    pub fn stop(&mut self, reason: &str) {
+        if !self.is_done() {
+            self.acc.abort(self.step, self.t(), reason);
+            self.stopped = true;
+        }
+    }
+
+    /// The logs of the periods run so far, taken out of the runner (the next rows start empty):
+    /// a caller may stream them chunk by chunk.
+    pub fn take_logs(&mut self) -> Vec<Channel> {
+        self.channels
+            .iter_mut()
+            .map(|c| Channel {
+                name: c.name,
+                width: c.width,
+                data: std::mem::take(&mut c.data),
+            })
+            .collect()
+    }
+
+    /// The logs (those not yet taken) and the metrics of what was simulated. A run stopped
+    /// early (an error, [`Runner::stop`]) is not a success; one never advanced has run no
+    /// period.
+    pub fn finish(mut self) -> RunOutput {
+        if !self.is_done() {
+            self.stop("stopped before the end of the run");
+        }
+        let wall = self.started.map_or(0.0, |t| t.elapsed().as_secs_f64());
+        self.acc.set_events(self.ctl.events());
+        let simulated = if self.stopped {
+            self.t()
+        } else {
+            self.duration
+        };
+        let metrics = self.acc.finish(wall, simulated);
+        RunOutput {
+            channels: self.channels.into_iter().collect(),
+            metrics,
+        }
+    }
+
+    /// One control period (allocation-free; the log rows were reserved by `advance`).
+    #[inline]
+    fn period(&mut self, step: usize, t: f64) -> Result<()> {
+        let Runner {
+            ctl,
+            plant,
+            camsim,
+            faults,
+            acc,
+            channels: ch,
+            features,
+            n,
+            dt,
+            log_every,
+            log,
+            last_from,
+            ..
+        } = self;
+        let (n, dt, features) = (*n, *dt, *features);
+        let logging = *log && step % *log_every == 0;
         // The marker's pose is needed for a camera frame, the logs and the tracking metrics (the
         // last 20 %); the other periods only count torques (a metrics-only sweep skips the FK).
-        let need_image = camsim.due(t) || logging || step >= last_from;
+        let need_image = camsim.due(t) || logging || step >= *last_from;
         let corners = if need_image {
-            or_abort!(plant.marker_corners(), step, t)
+            plant.marker_corners()?
         } else {
             [nalgebra::Vector3::zeros(); 4]
         };
@@ -522,21 +692,16 @@ pub fn run_with(
         let (mut qm, mut dqm) = (q, dq);
         faults.joints(t, &mut qm[..n], &mut dqm[..n]);
         let mut tau = [0.0; N_MAX];
-        tau[..n].copy_from_slice(or_abort!(
-            ctl.step(
-                t,
-                dt,
-                &qm[..n],
-                &dqm[..n],
-                frame.as_ref().map(|(tc, c)| (*tc, c)),
-            ),
-            step,
-            t
-        ));
+        tau[..n].copy_from_slice(ctl.step(
+            t,
+            dt,
+            &qm[..n],
+            &dqm[..n],
+            frame.as_ref().map(|(tc, c)| (*tc, c)),
+        )?);
         if !need_image {
             acc.record_torques(&tau[..n]);
-            or_abort!(plant.step(&tau[..n], dt), step, t);
-            continue;
+            return plant.step(&tau[..n], dt);
         }
         // True (noise-free, current) image of the marker for the metrics.
         let px = corners.map(|c| camsim.camera.project(&c).unwrap_or_else(Vector2::zeros));
@@ -559,12 +724,155 @@ pub fn run_with(
                 .for_each(|p| ch[12].data.extend_from_slice(p.as_slice()));
             ch[13].data.extend_from_slice(&tel.observer_error);
         }
-        or_abort!(plant.step(&tau[..n], dt), step, t);
+        plant.step(&tau[..n], dt)
     }
-    acc.set_events(ctl.events());
-    let metrics = acc.finish(wall.elapsed().as_secs_f64(), duration);
-    Ok(RunOutput {
-        channels: ch.into_iter().collect(),
-        metrics,
-    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const URDF: &str = include_str!("../../../../python/uvs/robots/data/gen3.urdf");
+    const SCENARIOS: [&str; 3] = [
+        include_str!("../../../../python/uvs/scenarios/leite-translation.toml"),
+        include_str!("../../../../python/uvs/scenarios/wang-liu-circle.toml"),
+        include_str!("../../../../python/uvs/scenarios/ibvs-baseline.toml"),
+    ];
+
+    fn scenario(i: usize) -> Scenario {
+        let mut s = Scenario::from_toml(SCENARIOS[i]).unwrap();
+        s.camera.noise_px = 0.5;
+        s.log_every = 7; // rows that straddle the chunk boundaries
+        s
+    }
+
+    /// The metrics without the wall-clock fields, printed exactly (`{:?}` of an `f64` round-trips
+    /// its bits).
+    fn exact(m: &Metrics) -> String {
+        let mut m = m.clone();
+        m.wall_s = 0.0;
+        m.realtime_factor = 0.0;
+        format!("{m:?}")
+    }
+
+    fn bits(chs: &[Channel]) -> Vec<(&'static str, usize, Vec<u64>)> {
+        chs.iter()
+            .map(|c| {
+                (
+                    c.name,
+                    c.width,
+                    c.data.iter().map(|v| v.to_bits()).collect(),
+                )
+            })
+            .collect()
+    }
+
+    /// Runs in chunks of `chunk` periods, taking the logs out after every chunk (as a streaming
+    /// caller would) and concatenating them.
+    fn chunked(s: &Scenario, d: f64, chunk: usize, log: bool) -> RunOutput {
+        let mut r = Runner::with_registry(s, URDF, Some(d), &Registry::builtin(), log).unwrap();
+        let mut logs: Vec<Channel> = Vec::new();
+        let append = |part: Vec<Channel>, logs: &mut Vec<Channel>| {
+            if logs.is_empty() {
+                *logs = part;
+            } else {
+                for (a, b) in logs.iter_mut().zip(part) {
+                    a.data.extend_from_slice(&b.data);
+                }
+            }
+        };
+        while !r.advance(chunk) {
+            append(r.take_logs(), &mut logs);
+        }
+        let mut out = r.finish();
+        append(std::mem::take(&mut out.channels), &mut logs);
+        out.channels = logs;
+        out
+    }
+
+    #[test]
+    fn chunked_runs_give_the_logs_and_metrics_of_one_run_bit_for_bit() {
+        for i in 0..SCENARIOS.len() {
+            let s = scenario(i);
+            let whole = run(&s, URDF, Some(0.4)).unwrap();
+            assert_eq!(whole.metrics.steps, 400);
+            assert!(whole.metrics.aborted_at_s.is_none());
+            assert_eq!(
+                whole.channel("t").unwrap().data.len(),
+                400_usize.div_ceil(7)
+            );
+            for chunk in [1, 7, 64, 333, 400, 10_000] {
+                let c = chunked(&s, 0.4, chunk, true);
+                assert_eq!(
+                    bits(&c.channels),
+                    bits(&whole.channels),
+                    "{i} chunk {chunk}"
+                );
+                assert_eq!(
+                    exact(&c.metrics),
+                    exact(&whole.metrics),
+                    "{i} chunk {chunk}"
+                );
+            }
+            // metrics only: the same metrics, and no logs at all
+            let m = chunked(&s, 0.4, 33, false);
+            assert!(m.channels.iter().all(|c| c.data.capacity() == 0));
+            assert_eq!(exact(&m.metrics), exact(&whole.metrics), "{i} metrics only");
+        }
+    }
+
+    #[test]
+    fn a_stopped_run_has_the_metrics_and_logs_of_what_was_simulated() {
+        let s = scenario(1);
+        let whole = run(&s, URDF, Some(0.5)).unwrap();
+        let mut r = Runner::new(&s, URDF, Some(0.5)).unwrap();
+        assert!(!r.advance(150));
+        assert!(!r.advance(50));
+        assert_eq!((r.steps_done(), r.steps()), (200, 500));
+        r.stop("interrupted (Ctrl-C)");
+        assert!(r.is_done() && r.advance(10), "a stopped run stays stopped");
+        let part = r.finish();
+        let m = &part.metrics;
+        assert_eq!(m.steps, 200);
+        assert_eq!(m.aborted_at_s, Some(0.2));
+        assert!(!m.success);
+        assert_eq!(
+            m.failure_reason,
+            "aborted at t = 0.200 s: interrupted (Ctrl-C)"
+        );
+        // stopped before the last 20 %: no tracking error; the torques of the periods run
+        assert!(m.rms_px_last.is_nan());
+        assert!(m.max_abs_torque > 0.0 && m.max_abs_torque <= whole.metrics.max_abs_torque);
+        assert!(m.frames > 0 && m.frames < whole.metrics.frames);
+        // the logs are the first rows of the whole run's, bit for bit
+        for (p, w) in part.channels.iter().zip(&whole.channels) {
+            let rows = 200_usize.div_ceil(7);
+            assert_eq!(p.data.len(), rows * p.width, "{}", p.name);
+            let prefix: Vec<u64> = w.data[..p.data.len()].iter().map(|v| v.to_bits()).collect();
+            let got: Vec<u64> = p.data.iter().map(|v| v.to_bits()).collect();
+            assert_eq!(got, prefix, "{}", p.name);
+        }
+        // stopping a finished run changes nothing
+        let mut r = Runner::new(&s, URDF, Some(0.5)).unwrap();
+        assert!(r.advance(usize::MAX));
+        r.stop("too late");
+        assert_eq!(exact(&r.finish().metrics), exact(&whole.metrics));
+    }
+
+    #[test]
+    fn absurd_durations_are_refused_before_anything_is_built() {
+        let s = scenario(0);
+        for d in [1e12, 1e300, f64::INFINITY, -1.0, 1e-9] {
+            assert!(
+                matches!(
+                    Runner::new(&s, URDF, Some(d)),
+                    Err(UvsError::Domain {
+                        arg: "duration",
+                        ..
+                    })
+                ),
+                "{d}"
+            );
+        }
+    }
 }
