@@ -256,4 +256,3 @@ def test_sigint_stops_a_rust_run_with_partial_results(tmp_path):
     _verify(rrd)
     assert rrd.stat().st_size > 10_000
     assert any("interrupted" in e for e in _events(rrd))
-

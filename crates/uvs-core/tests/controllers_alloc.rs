@@ -368,3 +368,49 @@ fn scenario_controller_step_allocates_nothing() {
         }
     }
 }
+
+/// The Rust plant's whole loop, `Runner::advance`: after a warm-up chunk, a metrics-only chunk
+/// of hundreds of periods allocates nothing, and a logging chunk only reserves its log rows
+/// (at most one reservation per channel, whatever the chunk's length).
+#[test]
+fn runner_chunks_allocate_nothing_per_period() {
+    use uvs_core::control::registry::Registry;
+    use uvs_core::sim::runner::{Runner, CHANNELS};
+    for kind in Kind::ALL {
+        let setup = Setup::new(kind);
+        for log in [false, true] {
+            let mut r = Runner::with_registry(
+                &setup.scenario,
+                support::GEN3_URDF,
+                Some(1.0),
+                &Registry::builtin(),
+                log,
+            )
+            .unwrap();
+            assert!(!r.advance(10)); // warm-up
+            for chunk in [1, 37, 400] {
+                let before = r.steps_done();
+                let n = count(|| {
+                    r.advance(chunk);
+                });
+                assert_eq!(r.steps_done(), before + chunk, "{kind:?}: the run went on");
+                let bound = if log { CHANNELS.len() } else { 0 };
+                assert!(
+                    n <= bound,
+                    "{kind:?} log={log}: {n} allocations in a chunk of {chunk} periods"
+                );
+            }
+            let out = r.finish();
+            assert!(out.metrics.aborted_at_s.is_some() && out.metrics.steps == 448);
+            let rows = out.channels[0].data.len();
+            assert_eq!(
+                rows,
+                if log {
+                    448_usize.div_ceil(setup.scenario.log_every)
+                } else {
+                    0
+                }
+            );
+        }
+    }
+}
