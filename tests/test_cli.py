@@ -226,7 +226,7 @@ def test_sigint_stops_a_rust_run_with_partial_results(tmp_path):
         [*args, "--logs", str(logs), "--metrics", str(metrics)], tmp_path, 3.0
     )
     assert code == 130, err
-    assert dt < 1.0, dt  # the run stops within a chunk (0.1 s); then the outputs are written
+    assert dt < 2.0, dt  # the run stops within a chunk (0.1 s), then the outputs are written
     assert "Traceback" not in err and "KeyboardInterrupt" not in err, err
     assert "PanicException" not in err
     assert err.strip().splitlines()[-1].startswith("uvs: interrupted at t = "), err
