@@ -19,12 +19,12 @@
 //! θ̂ is integrated by explicit Euler with the rate evaluated at the current sample (outputs of
 //! a step correspond to θ̂ *before* the update).
 
-use nalgebra::{Vector2, Vector3};
+use nalgebra::{SMatrix, Vector2, Vector3};
 
 use super::kernels::{
     adaptive_rate, bracket_regressor, combined_matrix_q, depth, depth_weighted_sliding,
     image_error, image_feedback_torque, image_sliding, projection_error, projection_error_term,
-    reference_image_velocity,
+    reference_image_velocity, regressor_w,
 };
 use super::pinv::{Pinv, PinvConfig};
 use super::potential::{potential_gradient, singularity_measure, PotentialParams};
@@ -71,6 +71,12 @@ pub struct RobustParams {
     /// Add the printed law's regression terms `Y(ẏ_r)ĥ + Lᵀs_q` of (32) to the rate (no
     /// Lyapunov argument for them, WL-E6; the projection and the hot-path handling still apply).
     pub printed_terms: bool,
+    /// Forgetting time `T` (s) of the information filter (R9; 0 disables it and the law
+    /// adapts by the Γ-gradient of R3–R4 instead).
+    pub memory_s: f64,
+    /// Prior weight of the information filter: `εΓ` carries `prior_frames` times the
+    /// information (trace) of the first frame.
+    pub prior_frames: f64,
 }
 
 impl Default for RobustParams {
@@ -82,6 +88,8 @@ impl Default for RobustParams {
             dead_zone_px: 0.0,
             b3: 0.0,
             printed_terms: false,
+            memory_s: 10.0,
+            prior_frames: 100.0,
         }
     }
 }
@@ -98,15 +106,168 @@ impl RobustParams {
             && self.dead_zone_px.is_finite()
             && self.dead_zone_px >= 0.0
             && self.b3.is_finite()
-            && self.b3 >= 0.0;
+            && self.b3 >= 0.0
+            && self.memory_s.is_finite()
+            && self.memory_s >= 0.0
+            && self.prior_frames.is_finite()
+            && self.prior_frames > 0.0;
         if ok {
             Ok(())
         } else {
             Err(UvsError::Domain {
                 arg: "robust",
-                reason: "need 0 < min_depth_ratio < 1, ball_ratio > 0, dead zone >= 0, b3 >= 0",
+                reason: "need 0 < min_depth_ratio < 1, ball_ratio > 0, dead zone >= 0, b3 >= 0, \
+                         memory_s >= 0, prior_frames > 0",
             })
         }
+    }
+}
+
+/// The information-weighted (recursive least-squares) camera adaptation of the robust law
+/// (`docs/theory.md`, R9). At every accepted camera frame, with the k points stacked,
+/// `e = W θ̂ + m34 y` (eq. (28), affine in θ̂ with the regressor W of eq. (31)):
+///
+/// * `R⁺ = λ R + WᵀW`, `M⁺ = R⁺ + εΓ` (λ = `exp(−Δt/T)`, forgetting; εΓ the prior weight),
+/// * `g = Wᵀe`, `h = M⁺⁻¹ g`, `q = ‖e‖² − gᵀh` (= `eᵀ(I + W(λR + εΓ)⁻¹Wᵀ)⁻¹e`),
+/// * if `q > Σ dᵢ²` (the dead zone): `θ̂ ← θ̂ − h`, `R ← R⁺`; otherwise nothing changes.
+///
+/// With `V_θ = ½ Δθᵀ M Δθ` and `e = WΔθ + n`: `2V_θ⁺ = Δθᵀ(λR + εΓ)Δθ − q + ‖n‖²`, so the
+/// update lowers `V_θ` whenever `‖n‖² ≤ Σ dᵢ² < q` (exact; no step-size condition).
+#[derive(Debug, Clone)]
+pub struct InformationFilter {
+    /// `R`: the exponentially forgotten information `Σ λ^j W_jᵀW_j` of the accepted frames.
+    pub r_mat: SMatrix<f64, N_THETA, N_THETA>,
+    /// ε of the prior weight εΓ (set at the first frame, 0 before).
+    pub eps: f64,
+    /// Cholesky factor of `M = R + εΓ` (`None` before the first frame).
+    chol: Option<nalgebra::linalg::Cholesky<f64, nalgebra::Const<N_THETA>>>,
+    /// Time since the last accepted update (s).
+    pub(crate) since: f64,
+    /// A frame arrived since the last step.
+    pending: bool,
+    /// Frames used / skipped by the dead zone.
+    pub updates: u64,
+    pub skipped: u64,
+}
+
+impl InformationFilter {
+    pub(crate) fn new() -> Self {
+        Self {
+            r_mat: SMatrix::zeros(),
+            eps: 0.0,
+            chol: None,
+            since: 0.0,
+            pending: false,
+            updates: 0,
+            skipped: 0,
+        }
+    }
+
+    /// `½ δᵀ M δ` in the filter's metric (`None` before the first frame).
+    pub fn metric(&self, gamma: &Theta, d: &Theta) -> Option<f64> {
+        self.chol.as_ref()?;
+        let mut m = self.r_mat * d;
+        for j in 0..N_THETA {
+            m[j] += self.eps * gamma[j] * d[j];
+        }
+        Some(0.5 * d.dot(&m))
+    }
+
+    /// `M⁻¹ v` (`None` before the first frame).
+    pub fn solve(&self, v: &Theta) -> Option<Theta> {
+        self.chol.as_ref().map(|c| c.solve(v))
+    }
+
+    /// One frame of the filter. Returns the new θ̂ (or `None`: dead zone, or a degenerate
+    /// factorisation — nothing changed).
+    #[allow(clippy::too_many_arguments)]
+    pub(crate) fn update(
+        &mut self,
+        th: &Theta,
+        m34: f64,
+        x: &[Vector3<f64>],
+        y: &[Vector2<f64>],
+        d2: f64,
+        gamma: &Theta,
+        p: &RobustParams,
+    ) -> Option<Theta> {
+        let mut info = SMatrix::<f64, N_THETA, N_THETA>::zeros();
+        let mut g = Theta::zeros();
+        let mut e2 = 0.0;
+        for (xi, yi) in x.iter().zip(y.iter()) {
+            let w = regressor_w(xi, yi);
+            let e = projection_error(th, m34, xi, yi);
+            info += w.transpose() * w;
+            g += w.transpose() * e;
+            e2 += e.norm_squared();
+        }
+        if self.chol.is_none() {
+            let tg: f64 = gamma.iter().sum();
+            self.eps = p.prior_frames * info.trace() / tg;
+            if !(self.eps.is_finite() && self.eps > 0.0) {
+                return None;
+            }
+        }
+        let lam = (-self.since / p.memory_s).exp();
+        let r_new = self.r_mat * lam + info;
+        let mut m = r_new;
+        for j in 0..N_THETA {
+            m[(j, j)] += self.eps * gamma[j];
+        }
+        let chol = nalgebra::linalg::Cholesky::new(m)?;
+        let h = chol.solve(&g);
+        let q = e2 - g.dot(&h);
+        if self.chol.is_none() {
+            // The first frame fixes the metric (prior only) even if it is not used.
+            let mut m0 = SMatrix::<f64, N_THETA, N_THETA>::zeros();
+            for j in 0..N_THETA {
+                m0[(j, j)] = self.eps * gamma[j];
+            }
+            self.chol = nalgebra::linalg::Cholesky::new(m0);
+        }
+        if !(q.is_finite() && q > d2 && h.iter().all(|v| v.is_finite())) {
+            self.skipped += 1;
+            return None;
+        }
+        self.r_mat = r_new;
+        self.chol = Some(chol);
+        self.since = 0.0;
+        self.updates += 1;
+        Some(th - h)
+    }
+
+    /// Projection of θ onto the depth half-spaces `m̂3ᵀxᵢ + m34 ≥ z_min` in the metric M (each
+    /// `θ ← θ + M⁻¹a (b − aᵀθ)/(aᵀM⁻¹a)`, `a = [0₈; xᵢ]`): non-expansive towards every θ* of
+    /// the half-spaces in `‖·‖_M`, so it never raises `V_θ`. Returns whether θ moved.
+    pub(crate) fn project(&self, th: &mut Theta, x: &[Vector3<f64>], m34: f64, z_min: f64) -> bool {
+        let Some(chol) = &self.chol else {
+            return false;
+        };
+        let b = z_min - m34;
+        let mut moved = false;
+        for _ in 0..4 {
+            let mut any = false;
+            for xi in x {
+                let ax = th[8] * xi[0] + th[9] * xi[1] + th[10] * xi[2];
+                if ax < b {
+                    let mut a = Theta::zeros();
+                    a[8] = xi[0];
+                    a[9] = xi[1];
+                    a[10] = xi[2];
+                    let ma = chol.solve(&a);
+                    let den = a.dot(&ma);
+                    if den > 0.0 && den.is_finite() {
+                        *th += ma * ((b - ax) / den);
+                        any = true;
+                    }
+                }
+            }
+            moved |= any;
+            if !any {
+                break;
+            }
+        }
+        moved
     }
 }
 
@@ -509,6 +670,8 @@ pub struct WangLiu {
     events: LawEvents,
     /// Image velocities for the robust law's velocity-prediction term (`None`: `StepInput::y_dot`).
     adapt_ydot: Option<[Vector2<f64>; K_MAX]>,
+    /// Information filter of the robust law (R9).
+    info: InformationFilter,
 }
 
 fn check_points(arg: &'static str, k: usize, v: &[Vector2<f64>]) -> Result<()> {
@@ -570,6 +733,7 @@ impl WangLiu {
             noise: 0.0,
             events: LawEvents::default(),
             adapt_ydot: None,
+            info: InformationFilter::new(),
         })
     }
 
@@ -590,6 +754,28 @@ impl WangLiu {
         p.validate()?;
         self.robust = p;
         Ok(())
+    }
+    /// The robust law's information filter (R9).
+    pub fn information(&self) -> &InformationFilter {
+        &self.info
+    }
+    /// A new camera frame was accepted: the robust law's information filter (R9) updates at
+    /// the next step.
+    pub fn note_new_frame(&mut self) {
+        self.info.pending = true;
+    }
+    /// The camera-adaptation term of V for `dtheta`: `½ΔθᵀMΔθ` in the information filter's
+    /// metric when it runs (R9), `½ΔθᵀΓΔθ` (eq. (38)) otherwise.
+    pub fn camera_lyapunov(&self, dtheta: &Theta) -> f64 {
+        let gamma = &self.model.gains.gamma;
+        if self.model.law == AdaptiveLaw::Robust && self.robust.memory_s > 0.0 {
+            if let Some(v) = self.info.metric(gamma, dtheta) {
+                return v;
+            }
+        }
+        0.5 * (0..N_THETA)
+            .map(|j| gamma[j] * dtheta[j] * dtheta[j])
+            .sum::<f64>()
     }
     /// The robust law's parameters.
     pub fn robust(&self) -> &RobustParams {
@@ -746,8 +932,11 @@ impl WangLiu {
                 d.r.q_hat.fill(0.0);
             }
         }
+        // R9: with the information filter the camera adaptation is the filter's frame update
+        // (below), in its own metric; the Γ-gradient terms (b1, b3) are not used.
+        let rls = self.robust.memory_s > 0.0;
         let mut w_b1_e = Theta::zeros();
-        if self.robust.b3 > 0.0 && !regularised {
+        if self.robust.b3 > 0.0 && !regularised && !rls {
             let b3 = self.robust.b3;
             for i in 0..k {
                 let v = self.adapt_ydot.map_or(inp.y_dot[i], |a| a[i]);
@@ -764,7 +953,34 @@ impl WangLiu {
             d.e[i] = projection_error(&th, m34, &inp.x[i], &inp.y[i]);
             let ez = dead_zone(&d.e[i], d.r.depth_hat[i].max(floor) * sig);
             all_dead &= ez == Vector2::zeros();
-            w_b1_e += projection_error_term(&inp.x[i], &inp.y[i], &ez, &g.b1);
+            if !rls {
+                w_b1_e += projection_error_term(&inp.x[i], &inp.y[i], &ez, &g.b1);
+            }
+        }
+        let mut th = th;
+        if rls && self.info.pending && !regularised {
+            self.info.pending = false;
+            let mut d2 = 0.0;
+            for i in 0..k {
+                let r = d.r.depth_hat[i].max(floor) * sig;
+                d2 += r * r;
+            }
+            self.info.since += dt;
+            match self.info.update(
+                &th,
+                m34,
+                &inp.x[..k],
+                &inp.y[..k],
+                d2,
+                &g.gamma,
+                &self.robust,
+            ) {
+                Some(t1) => th = t1,
+                None => all_dead = true,
+            }
+        } else if rls {
+            self.info.since += dt;
+            all_dead = true;
         }
         let qddot_r = shared_terms(&self.model, d, &th, dt, dims);
         let mut y_h = Theta::zeros();
@@ -789,6 +1005,14 @@ impl WangLiu {
         }
         let sq2 = d.r.s_q.norm_squared();
         d.theta_rate = adaptive_rate(&g.gamma, &g.b2, &y_h, &l_t_sq, &w_b1_e, sq2, &d.grad_u);
+        if rls {
+            // The remaining terms (potential, optional printed terms) in the filter's metric:
+            // `−M⁻¹{…}` in place of `−Γ⁻¹{…}`, so that ΔθᵀM θ̂̇ keeps the seed's cross terms.
+            let braces = d.theta_rate.component_mul(&g.gamma) * -1.0;
+            if let Some(r) = self.info.solve(&braces) {
+                d.theta_rate = -r;
+            }
+        }
         let next = th + d.theta_rate * dt;
         let ok = next.iter().all(|v| v.is_finite())
             && qddot_r.iter().all(|v| v.is_finite())
@@ -801,6 +1025,34 @@ impl WangLiu {
             }
             self.events.adaptation_frozen_steps += 1;
             self.events.regularised_steps += u64::from(regularised);
+            return Ok(());
+        }
+        if rls {
+            let mut proj = next;
+            let moved = if self.info.eps > 0.0 {
+                self.info.project(&mut proj, &inp.x[..k], m34, self.z_min)
+            } else {
+                // Before the first frame V_θ is still `½ΔθᵀΓΔθ`: the Γ-metric projection.
+                let (p, moved) = project_theta(
+                    &next,
+                    &self.theta0,
+                    &g.gamma,
+                    f64::INFINITY,
+                    &inp.x[..k],
+                    m34,
+                    self.z_min,
+                    4,
+                );
+                proj = p;
+                moved
+            };
+            self.events.regularised_steps += u64::from(regularised);
+            self.events.projection_steps += u64::from(moved);
+            self.events.adaptation_frozen_steps += u64::from(all_dead && d.grad_u_norm == 0.0);
+            d.qddot_r = qddot_r;
+            d.prev_qdot_r = d.r.qdot_r;
+            d.has_prev = true;
+            self.theta_hat = proj;
             return Ok(());
         }
         let radius = self.robust.ball_ratio * {

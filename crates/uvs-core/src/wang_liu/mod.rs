@@ -36,8 +36,8 @@ mod tests;
 
 pub use controller::{
     dead_zone, nominal_references, nominal_references_floored, null_space_projection,
-    project_theta, velocity_prediction_error, AdaptiveLaw, LawEvents, NominalReferences,
-    RobustParams, StepInput, WangLiu, WangLiuData, WangLiuGains, WangLiuModel,
+    project_theta, velocity_prediction_error, AdaptiveLaw, InformationFilter, LawEvents,
+    NominalReferences, RobustParams, StepInput, WangLiu, WangLiuData, WangLiuGains, WangLiuModel,
 };
 pub use kernels::*;
 pub use pinv::{Pinv, PinvConfig};

@@ -1,4 +1,4 @@
-//! Tests of the robust law's identities (`docs/theory.md`, "The robust law", R1–R5).
+//! Tests of the robust law's identities (`docs/theory.md`, "The robust law", R1–R5, R9).
 
 use nalgebra::{Vector2, Vector3};
 
@@ -146,6 +146,7 @@ fn robust_rate_is_a_descent_direction_of_the_camera_term() {
         };
         c.set_robust(RobustParams {
             b3,
+            memory_s: 0.0,
             ..RobustParams::default()
         })
         .unwrap();
@@ -436,4 +437,142 @@ fn v38_has_no_image_error_term() {
     )
     .unwrap();
     assert!(v < 1e-15, "{v}");
+}
+
+/// R9: one frame of the information filter, random cameras, points, noise and forgetting:
+/// `2V⁺ = Δθᵀ(λR + εΓ)Δθ − q + ‖n‖²` exactly (`V = ½ΔθᵀMΔθ`, `e = WΔθ + n`,
+/// `n_i = c_z,i ν_i`), so an accepted update (`q > Σdᵢ² ≥ ‖n‖²`) never raises V; a frame inside
+/// the dead zone changes nothing; and the M-metric projection onto the depth half-spaces is
+/// non-expansive towards a θ in them.
+#[test]
+fn information_filter_update_lowers_v_in_its_own_metric() {
+    let mut rng = Rng(109);
+    let (mut accepted, mut skipped) = (0, 0);
+    for _ in 0..300 {
+        let k = rng.int(1, 4);
+        let s = random_scene(&mut rng, k, 4, 0.3);
+        let gamma = random_gamma(&mut rng);
+        let p = RobustParams {
+            memory_s: rng.uniform(0.5, 20.0),
+            prior_frames: 10f64.powf(rng.uniform(-1.0, 3.0)),
+            ..RobustParams::default()
+        };
+        let mut f = InformationFilter::new();
+        let mut th = s.theta_hat;
+        for frame in 0..12 {
+            let x: Vec<Vector3<f64>> = (0..k).map(|_| rng.vec3(0.5)).collect();
+            if x.iter()
+                .any(|xi| depth(&s.theta, s.m34, xi) <= 0.05 * s.m34)
+            {
+                continue;
+            }
+            let sigma = if frame % 3 == 0 {
+                0.0
+            } else {
+                rng.uniform(0.0, 2.0)
+            };
+            let mut n2 = 0.0;
+            let y: Vec<Vector2<f64>> = x
+                .iter()
+                .map(|xi| {
+                    let cz = depth(&s.theta, s.m34, xi);
+                    let pu =
+                        s.theta[0] * xi[0] + s.theta[1] * xi[1] + s.theta[2] * xi[2] + s.theta[3];
+                    let pv =
+                        s.theta[4] * xi[0] + s.theta[5] * xi[1] + s.theta[6] * xi[2] + s.theta[7];
+                    let nu = Vector2::new(rng.uniform(-1.0, 1.0), rng.uniform(-1.0, 1.0)) * sigma;
+                    n2 += (nu * cz).norm_squared();
+                    Vector2::new(pu / cz, pv / cz) + nu
+                })
+                .collect();
+            f.since = rng.uniform(0.001, 0.1);
+            let lam = (-f.since / p.memory_s).exp();
+            let r_old = f.r_mat;
+            let dth = th - s.theta;
+            // The metric before the frame (the first frame fixes ε; V is then measured in εΓ).
+            let first = f.eps == 0.0;
+            // A dead zone that covers the noise (or, for one frame in four, that does not).
+            let e2_now: f64 = x
+                .iter()
+                .zip(y.iter())
+                .map(|(xi, yi)| projection_error(&th, s.m34, xi, yi).norm_squared())
+                .sum();
+            let d2 = match frame % 4 {
+                3 => 2.0 * e2_now + 1.0, // q ≤ ‖e‖²: inside the dead zone
+                2 => 0.0,
+                _ => n2 * rng.uniform(1.0, 3.0),
+            };
+            let res = f.update(&th, s.m34, &x, &y, d2, &gamma, &p);
+            let mut lam_m = r_old * lam;
+            for j in 0..N_THETA {
+                lam_m[(j, j)] += f.eps * gamma[j];
+            }
+            let v_before = if first {
+                0.5 * gnorm2(&dth, &gamma) * f.eps
+            } else {
+                let mut m = r_old;
+                for j in 0..N_THETA {
+                    m[(j, j)] += f.eps * gamma[j];
+                }
+                0.5 * dth.dot(&(m * dth))
+            };
+            match res {
+                Some(next) => {
+                    accepted += 1;
+                    // q from the stacked data at M⁺.
+                    let mut g = Theta::zeros();
+                    let mut e2 = 0.0;
+                    for (xi, yi) in x.iter().zip(y.iter()) {
+                        let w = regressor_w(xi, yi);
+                        let e = projection_error(&th, s.m34, xi, yi);
+                        g += w.transpose() * e;
+                        e2 += e.norm_squared();
+                    }
+                    let q = e2 - g.dot(&f.solve(&g).unwrap());
+                    let v_after = f.metric(&gamma, &(next - s.theta)).unwrap();
+                    let predicted = 0.5 * (dth.dot(&(lam_m * dth)) - q + n2);
+                    let scale = v_before.abs() + n2 + e2;
+                    assert!(
+                        (v_after - predicted).abs() <= 1e-7 * scale,
+                        "2V+ identity: {v_after} vs {predicted} (scale {scale})"
+                    );
+                    assert!(q > d2);
+                    assert!(v_after <= v_before + 1e-9 * scale, "{v_after} > {v_before}");
+                    th = next;
+                }
+                None => {
+                    skipped += 1;
+                    assert_eq!(
+                        f.r_mat, r_old,
+                        "a skipped frame must not change the information"
+                    );
+                }
+            }
+        }
+        // Projection in the metric M onto the depth half-spaces of the true camera's points.
+        if f.eps > 0.0 {
+            let x: Vec<Vector3<f64>> = (0..k).map(|_| rng.vec3(0.5)).collect();
+            let z_min = x
+                .iter()
+                .map(|xi| depth(&s.theta, s.m34, xi))
+                .fold(f64::INFINITY, f64::min)
+                * rng.uniform(0.2, 1.0);
+            let mut z = s.theta;
+            for j in 8..N_THETA {
+                z[j] -= rng.uniform(0.0, 3.0) * s.theta.amax() / 1000.0;
+            }
+            let mut pz = z;
+            f.project(&mut pz, &x, s.m34, z_min);
+            let before = f.metric(&gamma, &(z - s.theta)).unwrap();
+            let after = f.metric(&gamma, &(pz - s.theta)).unwrap();
+            assert!(
+                after <= before * (1.0 + 1e-9) + 1e-300,
+                "projection expanded: {after} > {before}"
+            );
+        }
+    }
+    assert!(
+        accepted > 500 && skipped > 100,
+        "accepted {accepted}, skipped {skipped}"
+    );
 }

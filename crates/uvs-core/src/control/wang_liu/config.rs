@@ -104,6 +104,12 @@ pub struct WangLiuConfig {
     /// Robust law: also integrate the printed regression terms of (32) (no Lyapunov argument).
     #[serde(default)]
     pub printed_terms: bool,
+    /// Robust law: forgetting time (s) of the information filter (0: Γ-gradient instead; R9).
+    #[serde(default = "default_memory_s")]
+    pub memory_s: f64,
+    /// Robust law: prior weight of the information filter, in first-frame informations.
+    #[serde(default = "default_prior_frames")]
+    pub prior_frames: f64,
     /// Robust law: discount ξ of the smoother α–β–γ tracker whose velocities feed the
     /// velocity-prediction term.
     #[serde(default = "default_adapt_xi")]
@@ -128,6 +134,13 @@ pub struct WangLiuConfig {
     /// Gain of the joint-centring null-space task (redundant arms only; 0 disables it).
     #[serde(default = "default_null_gain")]
     pub null_space_gain: f64,
+}
+
+fn default_memory_s() -> f64 {
+    RobustParams::default().memory_s
+}
+fn default_prior_frames() -> f64 {
+    RobustParams::default().prior_frames
 }
 
 fn validate(c: &WangLiuConfig) -> Result<()> {
@@ -168,6 +181,8 @@ fn robust_params(c: &WangLiuConfig) -> RobustParams {
         dead_zone_px: c.dead_zone_px,
         b3: c.b3,
         printed_terms: c.printed_terms,
+        memory_s: c.memory_s,
+        prior_frames: c.prior_frames,
     }
 }
 

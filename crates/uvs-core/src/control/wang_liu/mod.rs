@@ -211,10 +211,7 @@ impl WangLiuController {
             &[],
             &[],
         )?;
-        let v_cam = 0.5
-            * (0..dtheta.len())
-                .map(|j| gamma[j] * dtheta[j] * dtheta[j])
-                .sum::<f64>();
+        let v_cam = self.wl.camera_lyapunov(&dtheta);
         let v_dyn = 0.5
             * self
                 .dphi
@@ -223,10 +220,7 @@ impl WangLiuController {
                 .map(|(d, k)| k * d * d)
                 .sum::<f64>();
         let step = self.wl.theta_hat() - self.prev_theta;
-        let v_step = 0.5
-            * (0..step.len())
-                .map(|j| gamma[j] * step[j] * step[j])
-                .sum::<f64>();
+        let v_step = self.wl.camera_lyapunov(&step);
         self.prev_theta = *self.wl.theta_hat();
         self.v_terms = [v_joint, v_cam, v_dyn, v_step];
         lyapunov_v(
@@ -286,6 +280,7 @@ impl WangLiuController {
                 self.events.frames_outlier += 1;
             } else {
                 self.status.sample_time = ts;
+                self.wl.note_new_frame();
                 if let Some(av) = &mut self.adapt_velocity {
                     if outcome == GateOutcome::Restarted {
                         *av = ImageVelocityEstimator::new(*av.config(), k)?;
