@@ -219,8 +219,14 @@ fn builtin_metrics_match_the_pre_refactor_values() {
             let text = s
                 .to_toml()
                 .unwrap()
-                .replace("law = \"printed\"", &format!("law = \"{law}\""));
+                .replace("law = \"printed\"", &format!("law = \"{law}\""))
+                .replace("law = \"robust\"", &format!("law = \"{law}\""))
+                // the values were recorded with the scenario's earlier k4 = 100
+                .replace("k4 = 10.0", "k4 = 100.0");
             s = Scenario::from_toml(&text).unwrap();
+            // and the robust law's Γ-gradient camera adaptation (before its information filter)
+            s.controller
+                .insert("memory_s".into(), toml::Value::Float(0.0));
         }
         // The values predate the safety layer (its joint-limit shield changes these runs by
         // ~1e-3 px): they pin the laws, so the comparison runs without it.
