@@ -175,8 +175,8 @@ fn scenario_files_round_trip() {
 /// is therefore off here). leite-translation is left out since the Rust plant gained joint
 /// limits: its run reached joint_6 = -2.53 rad, beyond the limit the plant now enforces (rms
 /// 0.26737021979547637 px, max |τ| 17.069100697051482 N·m without limits). `wang-liu-circle` was
-/// recorded with `law = "printed"`, so it is pinned with that law; the robust default has its own
-/// value below.
+/// recorded with `law = "printed"` and K4 = 100, so it is pinned with those; the robust default
+/// has its own value below.
 #[test]
 fn builtin_metrics_match_the_pre_refactor_values() {
     for (name, law, rms, max_tau) in [
@@ -186,14 +186,14 @@ fn builtin_metrics_match_the_pre_refactor_values() {
             0.4094885578169324,
             12.816800006549002,
         ),
-        // The robust law (docs/theory.md, "The robust law") on the same scenario: recorded on
-        // this branch; no abort, but the camera adaptation without the ẏ-driven terms leaves the
-        // feed-forward mismatch of the one-point circle (2.3 px).
+        // The robust law, the scenario's default since issue 11 (information-filter camera
+        // adaptation, docs/theory.md R9, and K4 = 10): recorded when it became the default.
+        // (The Γ-gradient robust law with K4 = 100 gave 2.337769513270726 px here.)
         (
             "wang-liu-circle",
-            Some("robust"),
-            2.337769513270726,
-            12.816800006549002,
+            None,
+            0.43073752090950873,
+            13.991811768163137,
         ),
         (
             "ibvs-baseline",
@@ -216,10 +216,12 @@ fn builtin_metrics_match_the_pre_refactor_values() {
             load(name)
         };
         if let Some(law) = law {
+            // The printed pin predates the robust default and its K4 = 10.
             let text = s
                 .to_toml()
                 .unwrap()
-                .replace("law = \"printed\"", &format!("law = \"{law}\""));
+                .replace("law = \"robust\"", &format!("law = \"{law}\""))
+                .replace("k4 = 10.0", "k4 = 100.0");
             s = Scenario::from_toml(&text).unwrap();
         }
         // The values predate the safety layer (its joint-limit shield changes these runs by

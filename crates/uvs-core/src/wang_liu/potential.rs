@@ -167,3 +167,94 @@ pub fn potential_gradient(params: &PotentialParams, theta: &Theta) -> Theta {
     }
     g
 }
+
+/// Wang & Liu eq. (44), corrected (erratum WL-E17): the smallest `K2 = k I` for which the
+/// potential term `−s_qᵀ(K2 − ‖ΔθᵀB2‖)‖∂U/∂θ̂‖ s_q` of eq. (43) is non-positive for all t,
+/// `k ≥ σ ξ √(2V(0)/γ_min)`, with ξ = λ_max(B2), γ_min = λ_min(Γ) (both diagonal) and σ > 1.
+/// Derivation: `‖ΔθᵀB2‖ ≤ ξ‖Δθ‖` and `½γ_min‖Δθ‖² ≤ ½ΔθᵀΓΔθ ≤ V(t) ≤ V(0)`. The printed
+/// `σξ√V(0)/‖Γ‖` ([`k2_bound_printed`]) is not dimensionally a bound on `‖ΔθᵀB2‖`.
+pub fn k2_lower_bound(v0: f64, gamma: &Theta, b2: &Theta, sigma: f64) -> Result<f64> {
+    let (gmin, xi) = k2_inputs(v0, gamma, b2, sigma)?;
+    Ok(sigma * xi * (2.0 * v0 / gmin).sqrt())
+}
+
+/// The bound as printed in eq. (44): `σ ξ √V(0)/‖Γ‖` (‖Γ‖ = λ_max(Γ)); wrong, see
+/// [`k2_lower_bound`] and erratum WL-E17.
+pub fn k2_bound_printed(v0: f64, gamma: &Theta, b2: &Theta, sigma: f64) -> Result<f64> {
+    k2_inputs(v0, gamma, b2, sigma)?;
+    let gmax = gamma.iter().cloned().fold(0.0, f64::max);
+    let xi = b2.iter().cloned().fold(0.0, f64::max);
+    Ok(sigma * xi * v0.sqrt() / gmax)
+}
+
+fn k2_inputs(v0: f64, gamma: &Theta, b2: &Theta, sigma: f64) -> Result<(f64, f64)> {
+    let ok = v0.is_finite()
+        && v0 >= 0.0
+        && sigma.is_finite()
+        && sigma > 1.0
+        && gamma.iter().all(|g| g.is_finite() && *g > 0.0)
+        && b2.iter().all(|b| b.is_finite() && *b >= 0.0);
+    if !ok {
+        return Err(UvsError::Domain {
+            arg: "k2_bound",
+            reason: "need V(0) >= 0, sigma > 1, Γ > 0 and B2 >= 0 (finite)",
+        });
+    }
+    let gmin = gamma.iter().cloned().fold(f64::INFINITY, f64::min);
+    let xi = b2.iter().cloned().fold(0.0, f64::max);
+    Ok((gmin, xi))
+}
+
+#[cfg(test)]
+mod k2_tests {
+    use super::*;
+    use crate::wang_liu::tests::Rng;
+
+    /// WL-E17: on the sublevel set `½ΔθᵀΓΔθ ≤ V(0)` (random directions scaled to its boundary,
+    /// and the worst axis), `‖ΔθᵀB2‖` never exceeds the corrected bound over σ, and the worst
+    /// axis attains it when ξ and γ_min are on the same axis. The printed bound is exceeded in
+    /// most draws: for `Γ = γI` it is `√(2γ)` times the true worst case, i.e. far too small
+    /// for the seed-sized Γ (γ ≪ 1).
+    #[test]
+    fn corrected_k2_bound_covers_the_sublevel_set_and_the_printed_one_does_not() {
+        let mut rng = Rng(44);
+        let mut printed_violated = 0;
+        for trial in 0..500 {
+            let gamma = Theta::from_fn(|_, _| 10f64.powf(rng.uniform(-8.0, 2.0)));
+            let b2 = Theta::from_fn(|_, _| 10f64.powf(rng.uniform(-10.0, 0.0)));
+            let v0 = 10f64.powf(rng.uniform(-3.0, 3.0));
+            let sigma = rng.uniform(1.01, 3.0);
+            let bound = k2_lower_bound(v0, &gamma, &b2, sigma).unwrap() / sigma;
+            let printed = k2_bound_printed(v0, &gamma, &b2, sigma).unwrap() / sigma;
+            let mut worst = 0.0f64;
+            for _ in 0..50 {
+                let d = Theta::from_fn(|_, _| rng.uniform(-1.0, 1.0));
+                let vq: f64 = (0..N_THETA).map(|j| 0.5 * gamma[j] * d[j] * d[j]).sum();
+                let d = d * (v0 / vq).sqrt();
+                worst = worst.max(d.component_mul(&b2).norm());
+            }
+            for j in 0..N_THETA {
+                let mut d = Theta::zeros();
+                d[j] = (2.0 * v0 / gamma[j]).sqrt();
+                worst = worst.max(d.component_mul(&b2).norm());
+            }
+            assert!(
+                worst <= bound * (1.0 + 1e-12),
+                "trial {trial}: {worst} > {bound}"
+            );
+            printed_violated += usize::from(worst > printed);
+        }
+        assert!(
+            printed_violated > 250,
+            "printed bound violated in {printed_violated} of 500"
+        );
+        // Attained: Γ = γI, B2 = bI, Δθ along one axis on the boundary.
+        let (g, b, v0) = (1e-5, 1e-9, 0.77);
+        let bound = k2_lower_bound(v0, &Theta::repeat(g), &Theta::repeat(b), 2.0).unwrap() / 2.0;
+        let mut d = Theta::zeros();
+        d[3] = (2.0 * v0 / g).sqrt();
+        assert!((d.component_mul(&Theta::repeat(b)).norm() - bound).abs() <= 1e-12 * bound);
+        assert!(k2_lower_bound(1.0, &Theta::repeat(1.0), &Theta::repeat(1.0), 1.0).is_err());
+        assert!(k2_lower_bound(f64::NAN, &Theta::repeat(1.0), &Theta::repeat(1.0), 2.0).is_err());
+    }
+}
