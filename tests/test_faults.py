@@ -70,6 +70,9 @@ CASES = {
 #: camera, t = 5.5-5.8 s) abort it. The repeated and future-stamped frame and the joint faults
 #: change nothing on either law (the safety layer withholds them: the runs equal the no-fault
 #: run).
+#: With the robust Wang & Liu default (information filter, issue 11) nothing aborts any more,
+#: but the fault-free run is still at 1.9 px at 7 s (it settles under 1 px after about 10.5 s of
+#: the 60-s scenario), so every case fails the 7-10 s window on both plants and stays marked.
 #: With the robust Leite law (merged since) the Rust plant passes 1 px of noise and the +300 px
 #: outlier; the 3-s occlusion still loses the track. The PyBullet marks stay (not strict) until
 #: those runs are measured one by one.
