@@ -124,6 +124,16 @@ SUMMARY_KEYS = (
 )
 
 
+#: The image metrics, left out of the summary of a joint-space law (joint-tracking).
+_IMAGE_KEYS = ("rms_px_last", "max_px_last", "area_err_rel_last", "frames_lost")
+
+#: The tracking metrics of a joint-space law.
+JOINT_SPACE_KEYS = (
+    ("joint_rms_last", "joint tracking error rms, last 20 % (rad)"),
+    ("joint_max_last", "joint tracking error max, last 20 % (rad)"),
+)
+
+
 def _summary(metrics: dict) -> str:
     head = f"{metrics['scenario']} on the {metrics['plant']} plant"
     if metrics.get("duration_s") is not None:
@@ -131,7 +141,12 @@ def _summary(metrics: dict) -> str:
     if metrics.get("interrupted"):
         head += " (interrupted: partial results)"
     lines = [head + ":"]
-    for k, label in SUMMARY_KEYS:  # key (as in --json / --metrics), value, meaning
+    keys = SUMMARY_KEYS
+    if metrics.get("joint_space"):  # a joint-space law: its tracking error, no image metrics
+        keys = JOINT_SPACE_KEYS + tuple(
+            (k, lbl) for k, lbl in SUMMARY_KEYS if k not in _IMAGE_KEYS
+        )
+    for k, label in keys:  # key (as in --json / --metrics), value, meaning
         if k in metrics:
             lines.append(f"  {k:<22} {_fmt(metrics[k]):<10}  {label}")
     events = {k[7:]: v for k, v in metrics.items() if k.startswith("events.") and v}
@@ -477,14 +492,21 @@ def cmd_identify(args) -> int:
     if args.save_log:
         ident.write_parquet(logs, args.save_log, meta)
         print(f"log written to {args.save_log}")
+    # a `uvs run --logs` file names its scenario: identify that arm (default: the reduced Gen3)
+    robot = ident.scenario_robot(meta["scenario_dict"]) if meta.get("scenario_dict") else None
+    if robot is not None:
+        print(f"arm of the run's scenario {meta.get('scenario')!r}: {robot.dof} joints")
     res = ident.identify(
         logs,
+        robot,
         friction=args.friction,
         cutoff_hz=args.cutoff,
         stride=args.stride,
         holdout=args.holdout,
         ridge=args.ridge,
-        params_true=meta.get("phi_true"),
+        params_true=(
+            ident.true_parameters(meta, args.friction) if meta.get("phi_true") else None
+        ),
     )
     print(f"{res.rank} base parameters, cond {res.cond:.4g} (column-scaled {res.cond_scaled:.4g})")
     print(f"  held-out torque error {res.holdout_error_total:.3%} ({res.n_holdout} samples)")

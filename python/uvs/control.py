@@ -99,8 +99,18 @@ class ScenarioController:
 
     @property
     def points(self) -> int:
-        """Image points used: 1 (the marker centre) or 4 (its corners)."""
+        """Image points used: 1 (the marker centre) or 4 (its corners); 0 for a joint-space law."""
         return self._c.points
+
+    @property
+    def joint_space(self) -> bool:
+        """Whether the law tracks joint positions (``joint-tracking``), not image features."""
+        return self._c.joint_space
+
+    def joint_trajectory(self) -> dict | None:
+        """The exciting trajectory designed for ``[trajectory] kind = "excitation"`` (period_s,
+        harmonics, q0, a, b: the Fourier coefficients of docs/identification.md), or None."""
+        return self._c.joint_trajectory()
 
     @property
     def dt(self) -> float:

@@ -45,6 +45,8 @@ __all__ = [
     "run_excitation_rust",
     "run_excitation_pybullet",
     "run_adaptive",
+    "scenario_robot",
+    "true_parameters",
     "write_parquet",
     "read_parquet",
     "Q_EXCITE",
@@ -53,6 +55,23 @@ __all__ = [
 #: Start pose of the built-in exciting trajectories (reduced Gen3, URDF angles of joint_1, 2, 4,
 #: 6), well inside the joint limits.
 Q_EXCITE = (0.0, 0.5, 0.5, 0.57)
+
+
+def scenario_robot(scenario) -> Robot:
+    """The arm of a scenario (a built-in name, a TOML path or a dict): its URDF chain
+    ``base_link`` → ``tip_link`` with the scenario's active and locked joints and the URDF's
+    inertial parameters (the nominal model; the Rust plant adds ``robot.payload_kg``)."""
+    from uvs import scenarios
+
+    sc = scenarios.load(scenario) if not isinstance(scenario, Mapping) else scenario
+    r = sc["robot"]
+    return Robot.from_urdf_string(
+        scenarios.urdf_text(sc),
+        tip_link=r["tip_link"],
+        active_joints=r.get("active_joints"),
+        locked=r.get("locked") or {},
+        base_link=r.get("base_link"),
+    )
 
 
 def _default_robot(robot: Robot | None) -> Robot:
@@ -168,11 +187,13 @@ def identify(
     present) to compare with. ``params_true``: the true standard parameters, when known (sims),
     for the report. Raises ``ValueError`` naming the argument on bad input.
     """
-    robot = _default_robot(robot)
     if isinstance(logs, str | os.PathLike):
         logs, meta = read_parquet(logs)
+        if robot is None and meta.get("scenario_dict") is not None:
+            robot = scenario_robot(meta["scenario_dict"])  # the run's own arm
         if params_true is None and meta.get("phi_true") is not None:
-            params_true = np.asarray(meta["phi_true"], np.float64)
+            params_true = true_parameters(meta, friction)
+    robot = _default_robot(robot)
     if not isinstance(logs, Mapping):
         raise ValueError("logs: expected a mapping of channels or a Parquet path")
     if not isinstance(stride, int) or stride < 1:
@@ -233,6 +254,21 @@ def identify(
     if phi_hat is not None:
         res.adaptive = compare_adaptive(res, robot, logs, phi_hat)
     return res
+
+
+def true_parameters(meta: Mapping, friction: str) -> np.ndarray:
+    """The log's true standard parameters ``phi_true`` (10 per body) with the plant's viscous
+    damping ``damping`` (the Rust plant's ``robot.damping``, PyBullet's ``jointDamping``) as the
+    true viscous coefficients and zero Coulomb friction, for ``friction``."""
+    pt = np.asarray(meta["phi_true"], np.float64).reshape(-1)
+    dof = pt.size // 10
+    damping = float(meta.get("damping", 0.0) or 0.0)
+    if friction == "none" or "damping" not in meta:
+        return pt
+    fric = [np.full(dof, damping)]
+    if friction == "viscous+coulomb":
+        fric.append(np.zeros(dof))
+    return np.concatenate([pt, *fric])
 
 
 def compare_adaptive(res: Identification, robot: Robot, logs: Mapping, phi_hat) -> dict:
@@ -483,7 +519,19 @@ def read_parquet(path: str | os.PathLike) -> tuple[dict, dict]:
         if missing:
             raise ValueError(f"logs: {p} has no channel {missing[0]!r}")
         logs = {c: np.asarray(run_logs[c], np.float64) for c in ("t", "q", "dq", "tau")}
-        return logs, {"dof": logs["q"].shape[1], "run": info}
+        meta = {"dof": logs["q"].shape[1], "run": info}
+        sc = info.get("scenario")
+        if isinstance(sc, Mapping) and isinstance(sc.get("robot"), Mapping):
+            # the run's arm, and its truth when the plant's is the URDF's (no payload)
+            meta["scenario"] = sc.get("name")
+            meta["scenario_dict"] = sc
+            if not float(sc["robot"].get("payload_kg", 0.0) or 0.0):
+                try:
+                    meta["phi_true"] = scenario_robot(sc).parameters().tolist()
+                    meta["damping"] = float(sc["robot"].get("damping", 0.0) or 0.0)
+                except (ValueError, OSError):
+                    pass  # the URDF is not at hand: identify without a truth to compare
+        return logs, meta
     meta = json.loads(raw.get(_META_KEY, b"{}"))
     names = table.column_names
     if "t" not in names:

@@ -289,6 +289,8 @@ class LabRun:
                 raise ValueError(f"controller: unknown kind {kind!r}")
             self.kind = str(kind)
             self.points = int(getattr(controller, "points", 1))
+            # a joint-space law (joint-tracking): features are the joint positions, no image
+            self.joint_space = bool(getattr(controller, "joint_space", False))
             # The scenario's principal point (the controller's image frame) vs the renderer's.
             if hasattr(controller, "camera"):
                 K = np.asarray(controller.camera()["K"], dtype=np.float64)
@@ -416,7 +418,7 @@ class LabRun:
                 centre = diagonal_intersection(px)
                 st = ctl.state
                 desired = np.asarray(st["desired"], dtype=np.float64)
-                des_pts, _ = _desired(st, kind, self.points)
+                des_pts = None if self.joint_space else _desired(st, kind, self.points)[0]
                 err, area_err = acc.record(step, px, desired, tau)
                 t_truth += time.perf_counter() - t0
                 if is_log:
@@ -429,9 +431,12 @@ class LabRun:
                             next_rob += rob_period
                             # trails of the marker centre (true) and the desired point, drawn
                             # over the image in the renderer's pixel frame
-                            dashboard.log_features(
-                                t, centre - self.pp_shift, des_pts.mean(axis=0) - self.pp_shift
-                            )
+                            if des_pts is not None:
+                                dashboard.log_features(
+                                    t,
+                                    centre - self.pp_shift,
+                                    des_pts.mean(axis=0) - self.pp_shift,
+                                )
                             dashboard.log_robot(
                                 t,
                                 w.link_poses(),
@@ -501,6 +506,9 @@ class LabRun:
             # None when the run was interrupted before its last 20 %
             "rms_px_last": core["rms_px_last"] if reached_last else None,
             "max_px_last": core["max_px_last"] if reached_last else None,
+            "joint_space": core["joint_space"],
+            "joint_rms_last": core["joint_rms_last"] if reached_last else None,
+            "joint_max_last": core["joint_max_last"] if reached_last else None,
             "area_err_rel_last": (
                 core["area_err_rel_last"] if kind == "leite" and reached_last else None
             ),
@@ -545,12 +553,13 @@ class LabRun:
             dashboard.log_event(t, text)
 
     def _log_scalars(self, dash, t, st, centre, des_pts, err, area_err, tau) -> None:
-        vals: dict[str, Any] = {
-            "image_error/norm": err,
-            "torque": tau,
-        }
+        vals: dict[str, Any] = {"torque": tau}
         names: dict[str, list[str]] = {"torque": list(self.active)}
-        if des_pts.shape[0] == 1:
+        if self.joint_space:  # the error is ‖q_d − q‖ (rad), not in the image
+            vals["joint_error/norm"] = err
+        else:
+            vals["image_error/norm"] = err
+        if des_pts is not None and des_pts.shape[0] == 1:
             e = centre - des_pts[0]
             vals["image_error/u"] = float(e[0])
             vals["image_error/v"] = float(e[1])
@@ -642,7 +651,9 @@ class _LogRows:
         r["q"].append(np.array(q, dtype=np.float64))
         r["dq"].append(np.array(dq, dtype=np.float64))
         r["tau"].append(np.array(tau, dtype=np.float64))
-        if run.kind == "leite":
+        if run.joint_space:
+            r["features"].append(np.array(q, dtype=np.float64))
+        elif run.kind == "leite":
             r["features"].append([centre[0], centre[1], polygon_area(px)])
         elif run.points == 1:
             r["features"].append([centre[0], centre[1]])
@@ -859,9 +870,14 @@ def _summary(m: Mapping[str, Any]) -> None:
         f"{m['scenario']} ({m['controller']}, PyBullet): {m['duration_s']:.1f} s sim in "
         f"{m['wall_s']:.1f} s wall, real-time factor {m['realtime_factor']:.2f}",
     ]
-    if m["rms_px_last"] is None:
+    if m.get("joint_space") and m.get("joint_rms_last") is not None:
+        lines.append(
+            f"  joint tracking error, last 20 %: rms {m['joint_rms_last']:.3g} rad, "
+            f"max {m['joint_max_last']:.3g} rad"
+        )
+    elif m["rms_px_last"] is None and m.get("joint_rms_last") is None:
         lines.append("  interrupted before the last 20 % of the run: no tracking metrics")
-    else:
+    elif m["rms_px_last"] is not None:
         lines.append(
             f"  image error, last 20 %: rms {m['rms_px_last']:.3f} px, "
             f"max {m['max_px_last']:.3f} px"

@@ -3,7 +3,8 @@
 Both plants return their logs as a dict of NumPy arrays with one row per logged step (`run_rust`,
 `uvs.lab.run_pybullet`): ``t`` (s), ``q``, ``dq`` (rad, rad/s), ``tau`` (N·m) per active joint,
 ``features`` and ``desired`` (Leite: centroid u, v and area in px / px²; Wang & Liu: u, v of each
-point), ``error_px``, ``area_error``, ``estimates`` (Leite: â⊥ 6 and â_z 3; Wang & Liu: θ̂ 11),
+point; joint-tracking: q and q_d per joint, rad), ``error_px`` (joint-tracking: ‖q_d − q‖ in
+rad), ``area_error``, ``estimates`` (Leite: â⊥ 6 and â_z 3; Wang & Liu: θ̂ 11),
 ``estimate_error``, ``lyapunov``, ``vision_ok``, ``corners`` (4 marker corners, u, v each) and
 ``observer_error`` (u, v).
 
@@ -38,6 +39,8 @@ def _component_names(
     if channel in ("q", "dq", "tau") and width == len(joints):
         return list(joints)
     if channel in ("features", "desired"):
+        if kind == "joint-tracking" and width == len(joints):  # joint positions, rad
+            return list(joints)
         if kind == "leite" and width == 3:
             return ["u", "v", "area"]
         if width == 2:

@@ -273,7 +273,10 @@ fn identify_base_parameters<'py>(
     Ok(d)
 }
 
-fn trajectory_dict<'py>(py: Python<'py>, tr: &FourierTrajectory) -> PyResult<Bound<'py, PyDict>> {
+pub(crate) fn trajectory_dict<'py>(
+    py: Python<'py>,
+    tr: &FourierTrajectory,
+) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
     let (n, l) = (tr.dof(), tr.harmonics);
     d.set_item("period_s", tr.period_s)?;

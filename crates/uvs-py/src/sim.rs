@@ -252,10 +252,27 @@ impl SimController {
         self.inner.kind()
     }
 
-    /// Number of image points the law uses (1 for Leite's centroid and area).
+    /// Number of image points the law uses (1 for Leite's centroid and area, 0 for a
+    /// joint-space law).
     #[getter]
     fn points(&self) -> usize {
         self.inner.points()
+    }
+
+    /// Whether the law tracks joint positions (e.g. `joint-tracking`) rather than image features.
+    #[getter]
+    fn joint_space(&self) -> bool {
+        self.inner.features().is_joint_space()
+    }
+
+    /// The designed joint-space trajectory of `[trajectory] kind = "excitation"` as a dict
+    /// (`period_s`, `harmonics`, `q0`, `a`, `b`: the Fourier coefficients, (dof, harmonics)), or
+    /// None for an image-space trajectory.
+    fn joint_trajectory<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyDict>>> {
+        self.inner
+            .joint_trajectory()
+            .map(|tr| crate::identify::trajectory_dict(py, tr))
+            .transpose()
     }
 
     /// Number of active joints.
@@ -359,11 +376,20 @@ pub struct SimMetrics {
 /// flat keys `events.<name>`.
 pub(crate) fn metrics_dict<'py>(py: Python<'py>, m: &Metrics) -> PyResult<Bound<'py, PyDict>> {
     let md = PyDict::new(py);
-    let tracked = m.rms_px_last.is_finite() || m.aborted_at_s.is_none();
-    let opt = |v: f64| tracked.then_some(v);
-    md.set_item("rms_px_last", opt(m.rms_px_last))?;
-    md.set_item("max_px_last", opt(m.max_px_last))?;
-    md.set_item("area_err_rel_last", opt(m.area_err_rel_last))?;
+    // A joint-space law has no image metrics, an image law no joint-tracking ones (None).
+    let tracked = if m.joint_space {
+        m.joint_rms_last.is_finite() || m.aborted_at_s.is_none()
+    } else {
+        m.rms_px_last.is_finite() || m.aborted_at_s.is_none()
+    };
+    let image = |v: f64| (tracked && !m.joint_space).then_some(v);
+    let joint = |v: f64| (tracked && m.joint_space).then_some(v);
+    md.set_item("rms_px_last", image(m.rms_px_last))?;
+    md.set_item("max_px_last", image(m.max_px_last))?;
+    md.set_item("area_err_rel_last", image(m.area_err_rel_last))?;
+    md.set_item("joint_space", m.joint_space)?;
+    md.set_item("joint_rms_last", joint(m.joint_rms_last))?;
+    md.set_item("joint_max_last", joint(m.joint_max_last))?;
     md.set_item("max_abs_torque", m.max_abs_torque)?;
     md.set_item("torque_within_limits", m.torque_within_limits)?;
     md.set_item("saturated_steps", m.saturated_steps)?;
@@ -407,15 +433,28 @@ impl SimMetrics {
         Ok(self.inner.record(step, &px, &d[..w], &t[..n]))
     }
 
-    /// The measured features of a true image: `[u, v, area]`, the centroid, or the 4 corners.
+    /// The measured features of a true image: `[u, v, area]`, the centroid, or the 4 corners;
+    /// for a joint-space law the joint positions `q` (n,), required then.
+    #[pyo3(signature = (corners_px, q=None))]
     fn features_of<'py>(
         &self,
         py: Python<'py>,
         corners_px: &Bound<'_, PyAny>,
+        q: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let px = corners_arg("corners_px", corners_px)?;
+        let n = self.inner.dof();
+        let qv: [f64; N_MAX] = match q {
+            Some(q) => fixed_vector("q", q, n)?,
+            None if self.features.is_joint_space() => {
+                return Err(PyValueError::new_err(
+                    "q: required for a joint-space law (its features are the joint positions)",
+                ))
+            }
+            None => [0.0; N_MAX],
+        };
         let mut out = Vec::with_capacity(8);
-        MetricsAccumulator::features_of(self.features, &px, &mut out);
+        MetricsAccumulator::features_of(self.features, &px, &qv[..n], &mut out);
         Ok(PyArray1::from_slice(py, &out))
     }
 

@@ -7,11 +7,14 @@
 //!   adaptation laws, in cascade with a Slotine–Li adaptive torque law (the reduced Gen3).
 //! * [`wang_liu`] — Wang & Liu eqs. (32)–(34) on any arm of 1–7 joints.
 //! * [`ibvs`] — the calibrated IBVS + computed-torque baseline on any arm of 1–7 joints.
+//! * [`joint_tracking`] — computed-torque tracking of a joint-space trajectory (the exciting
+//!   trajectory of identification before servoing), no vision.
 //!
 //! Each controller is a model (gains, limits; immutable) plus a state that `step` advances once
 //! per control period, allocating nothing and never panicking.
 
 pub mod ibvs;
+pub mod joint_tracking;
 pub mod leite;
 pub mod registry;
 pub mod safety;

@@ -9,6 +9,7 @@
 use super::servo::{Desired, Servo};
 use crate::dynamics::Model;
 use crate::error::{Result, UvsError};
+use crate::identify::FourierTrajectory;
 use crate::sim::camera::PinholeCamera;
 use crate::sim::scenario::Scenario;
 use nalgebra::Vector2;
@@ -30,8 +31,11 @@ pub struct BuildContext<'a> {
     pub marker_centre: [f64; 3],
     /// True image of the marker's corners at `q0`.
     pub image0: [Vector2<f64>; 4],
-    /// The scenario's desired features.
+    /// The scenario's desired features (for a joint-space trajectory: the first image, held).
     pub desired: Desired,
+    /// The scenario's joint-space trajectory (`[trajectory] kind = "excitation"`, designed by
+    /// the runner), `None` for an image-space trajectory.
+    pub joint_trajectory: Option<&'a FourierTrajectory>,
     /// Initial estimate of the inertial parameters (drawn from the scenario's errors).
     pub phi0: &'a [f64],
     /// Torque limits of the active joints.
@@ -59,6 +63,7 @@ pub const BUILTIN: &[LawEntry] = &[
     super::leite::config::LAW,
     super::wang_liu::config::LAW,
     super::ibvs::config::LAW,
+    super::joint_tracking::config::LAW,
 ];
 
 /// A set of laws.

@@ -40,6 +40,9 @@ pub enum Features {
     CentroidArea,
     /// `k` image points: the centroid (`k = 1`) or the four corners (`k = 4`); `2k` values.
     Points(usize),
+    /// The positions of the `n` active joints (a joint-space law, e.g. `joint-tracking`): `n`
+    /// values (rad), no image points.
+    Joints(usize),
 }
 
 impl Features {
@@ -48,14 +51,20 @@ impl Features {
         match self {
             Features::CentroidArea => 3,
             Features::Points(k) => 2 * k,
+            Features::Joints(n) => n,
         }
     }
-    /// Number of image points (1 for the centroid and area).
+    /// Number of image points (1 for the centroid and area, 0 for joint positions).
     pub fn points(self) -> usize {
         match self {
             Features::CentroidArea => 1,
             Features::Points(k) => k,
+            Features::Joints(_) => 0,
         }
+    }
+    /// Whether the law tracks joint positions rather than image features.
+    pub fn is_joint_space(self) -> bool {
+        matches!(self, Features::Joints(_))
     }
 }
 
@@ -362,7 +371,7 @@ pub trait Servo: Send {
     fn kind(&self) -> &'static str;
     /// Number of active joints the law drives.
     fn dof(&self) -> usize;
-    /// What the law tracks in the image.
+    /// What the law tracks: image features, or joint positions for a joint-space law.
     fn features(&self) -> Features;
     /// Names of the camera estimates of [`Telemetry::estimates`].
     fn estimate_names(&self) -> &'static [&'static str] {

@@ -114,3 +114,54 @@ pub fn excitation_log(
     )?;
     Ok((log, ex))
 }
+
+/// The exciting trajectory of a scenario's `[trajectory] kind = "excitation"` section for the arm
+/// `model` (the nominal model: the URDF's parameters) starting at rest at `q0`, with the
+/// scenario's torque limits `tau_limit` and the design seed `seed` (the section's `seed`, else
+/// the scenario's). The bounds are [`ExcitationBounds::from_model`] with the section's margin and
+/// fractions, the position range shrunk about `q0` by `amplitude_fraction` and the torque bound
+/// `torque_fraction · tau_limit`; then [`design_excitation`]. Called once, at construction.
+pub fn design_from_config(
+    model: &Model,
+    q0: &[f64],
+    tau_limit: &[f64],
+    cfg: &crate::sim::scenario::ExcitationConfig,
+    scenario_seed: u64,
+) -> Result<Excitation> {
+    cfg.validate()?;
+    crate::error::check_len("tau_limit", model.dof(), tau_limit.len())?;
+    let seed = cfg.seed.unwrap_or(scenario_seed);
+    let friction = cfg.friction_model()?;
+    let base = base_parameters(model, friction, 400, seed)?;
+    let mut bounds = ExcitationBounds::from_model(
+        model,
+        q0,
+        cfg.margin_rad,
+        cfg.velocity_fraction,
+        cfg.acceleration_max,
+        cfg.torque_fraction,
+    )
+    .map_err(|e| match e {
+        crate::UvsError::Domain { arg: "q0", .. } => crate::UvsError::Model(format!(
+            "scenario: robot.initial_q must lie inside the joint limits by more than \
+             trajectory.margin_rad = {} rad",
+            cfg.margin_rad
+        )),
+        e => e,
+    })?;
+    let f = cfg.amplitude_fraction;
+    for (j, &q) in q0.iter().enumerate() {
+        bounds.lower[j] = q - f * (q - bounds.lower[j]);
+        bounds.upper[j] = q + f * (bounds.upper[j] - q);
+        bounds.torque[j] = cfg.torque_fraction * tau_limit[j];
+    }
+    let opts = ExcitationOptions {
+        period_s: cfg.period_s,
+        harmonics: cfg.harmonics,
+        samples: cfg.samples,
+        iterations: cfg.iterations,
+        seed,
+        friction,
+    };
+    design_excitation(model, &base, q0, &bounds, &opts)
+}

@@ -1,7 +1,8 @@
 //! Closed-loop metrics, the one implementation both plants use (the Rust runner and, through
 //! the bindings, the PyBullet lab): tracking error of the true image of the marker against the
-//! law's desired features, torque statistics and frame counts, summarised over the run and over
-//! its last 20 %.
+//! law's desired features (or, for a joint-space law, of the true joint positions against the
+//! desired ones), torque statistics and frame counts, summarised over the run and over its last
+//! 20 %.
 
 use crate::control::servo::{Events, Features};
 use crate::dynamics::JointLimits;
@@ -25,9 +26,18 @@ pub const JOINT_VELOCITY_TOL: f64 = 1e-6;
 /// Summary of a run (the `--metrics` JSON).
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct Metrics {
-    /// RMS image-position error (px) over the last 20 % of the run (true projections).
+    /// RMS image-position error (px) over the last 20 % of the run (true projections); NaN for
+    /// a joint-space law (`joint_space`).
     pub rms_px_last: f64,
     pub max_px_last: f64,
+    /// Whether the law tracks joint positions (`Features::Joints`): the joint-tracking metrics
+    /// below apply and the image ones do not.
+    pub joint_space: bool,
+    /// Joint-space laws: RMS over the last 20 % of the joint-tracking error `‖q_d − q‖` (rad,
+    /// true joint state; NaN for an image-space law).
+    pub joint_rms_last: f64,
+    /// Joint-space laws: the largest `|q_d,j − q_j|` of any joint over the last 20 % (rad).
+    pub joint_max_last: f64,
     /// Centroid-and-area laws only: largest relative area error over the last 20 %.
     pub area_err_rel_last: f64,
     pub max_abs_torque: f64,
@@ -73,13 +83,16 @@ pub struct MetricsAccumulator {
     q_lim: [(f64, f64, f64); N_MAX],
     q_out: [bool; N_MAX],
     dq_out: [bool; N_MAX],
+    /// The joint positions of the last `record_joints` (a joint-space law's tracking error).
+    q_last: [f64; N_MAX],
     joint_names: Vec<String>,
     success: SuccessConfig,
     m: Metrics,
 }
 
 /// Sets `m.success` and `m.failure_reason` from the criterion `c`: the run was not aborted,
-/// `rms_px_last < rms_px_max`, and (when required) torques and joints within their limits.
+/// `rms_px_last < rms_px_max` (a joint-space law: `joint_rms_last < joint_rms_max`), and (when
+/// required) torques and joints within their limits.
 /// `joint_failures` lists, per joint, its name and whether it left its position limits and its
 /// velocity limit. The one definition of success of both plants and of `uvs sweep`.
 pub fn evaluate_success(m: &mut Metrics, c: &SuccessConfig, joint_failures: &[(&str, bool, bool)]) {
@@ -87,7 +100,18 @@ pub fn evaluate_success(m: &mut Metrics, c: &SuccessConfig, joint_failures: &[(&
     if let Some(t) = m.aborted_at_s {
         why.push(format!("aborted at t = {t:.3} s: {}", m.error));
     }
-    if m.aborted_at_s.is_some() && !m.rms_px_last.is_finite() {
+    if m.joint_space {
+        if m.aborted_at_s.is_some() && !m.joint_rms_last.is_finite() {
+            // aborted before the last 20 %: no tracking error to judge
+        } else if !m.joint_rms_last.is_finite() {
+            why.push("joint_rms_last is not finite".into());
+        } else if m.joint_rms_last >= c.joint_rms_max {
+            why.push(format!(
+                "joint_rms_last {:.3e} rad >= {} rad",
+                m.joint_rms_last, c.joint_rms_max
+            ));
+        }
+    } else if m.aborted_at_s.is_some() && !m.rms_px_last.is_finite() {
         // aborted before the last 20 %: no tracking error to judge
     } else if !m.rms_px_last.is_finite() {
         why.push("rms_px_last is not finite".into());
@@ -124,13 +148,20 @@ impl MetricsAccumulator {
                 reason: "one limit per active joint (1 to 7)",
             });
         }
-        if let Features::Points(k) = features {
-            if !matches!(k, 1 | 4) {
+        match features {
+            Features::Points(k) if !matches!(k, 1 | 4) => {
                 return Err(UvsError::Domain {
                     arg: "features",
                     reason: "1 or 4 image points",
                 });
             }
+            Features::Joints(k) if k != n => {
+                return Err(UvsError::Domain {
+                    arg: "features",
+                    reason: "a joint-space law tracks every active joint",
+                });
+            }
+            _ => {}
         }
         let mut lim = [0.0; N_MAX];
         lim[..n].copy_from_slice(tau_limit);
@@ -144,12 +175,14 @@ impl MetricsAccumulator {
             q_lim: [(f64::NEG_INFINITY, f64::INFINITY, f64::INFINITY); N_MAX],
             q_out: [false; N_MAX],
             dq_out: [false; N_MAX],
+            q_last: [f64::NAN; N_MAX],
             joint_names: (1..=n).map(|i| format!("joint {i}")).collect(),
             success: SuccessConfig::default(),
             m: Metrics {
                 torque_within_limits: true,
                 joints_within_limits: true,
                 min_joint_margin: f64::INFINITY,
+                joint_space: features.is_joint_space(),
                 steps,
                 ..Metrics::default()
             },
@@ -185,9 +218,11 @@ impl MetricsAccumulator {
         Ok(self)
     }
 
-    /// Records the true joint state of one period (allocation-free).
+    /// Records the true joint state of one period (allocation-free); a joint-space law's
+    /// tracking error ([`MetricsAccumulator::record`]) is taken against these positions.
     pub fn record_joints(&mut self, q: &[f64], dq: &[f64]) {
         for (i, (&qi, &vi)) in q.iter().zip(dq.iter()).take(self.n).enumerate() {
+            self.q_last[i] = qi;
             let (lo, hi, vmax) = self.q_lim[i];
             let margin = (qi - lo).min(hi - qi);
             if margin.is_nan() || margin < -JOINT_LIMIT_TOL_RAD {
@@ -224,7 +259,8 @@ impl MetricsAccumulator {
 
     /// Tracking error of one period: the true image of the marker's corners `px` against the
     /// law's `desired` features. Centroid and area: `(|c − c_d|, |a − a_d|/a_d)`; one point: the
-    /// centroid's distance; four points: `√(Σ|y_i − y_id|²)/2` (the RMS corner error).
+    /// centroid's distance; four points: `√(Σ|y_i − y_id|²)/2` (the RMS corner error). Joint
+    /// features are not in the image: `(NaN, 0)` (see [`MetricsAccumulator::joint_error`]).
     pub fn tracking_error(
         features: Features,
         px: &[Vector2<f64>; 4],
@@ -238,6 +274,7 @@ impl MetricsAccumulator {
                 (quad_area(px) - d(2)).abs() / d(2),
             ),
             Features::Points(1) => ((centre - Vector2::new(d(0), d(1))).norm(), 0.0),
+            Features::Joints(_) => (f64::NAN, 0.0),
             Features::Points(_) => (
                 (0..4)
                     .map(|i| (px[i] - Vector2::new(d(2 * i), d(2 * i + 1))).norm_squared())
@@ -249,10 +286,27 @@ impl MetricsAccumulator {
         }
     }
 
-    /// The measured features of a true image (what the logs' `features` channel holds).
-    pub fn features_of(features: Features, px: &[Vector2<f64>; 4], out: &mut Vec<f64>) {
+    /// A joint-space law's tracking error: `(‖q_d − q‖, max_j |q_d,j − q_j|)` (rad).
+    pub fn joint_error(q: &[f64], desired: &[f64]) -> (f64, f64) {
+        let (mut sq, mut mx) = (0.0f64, 0.0f64);
+        for (i, qi) in q.iter().enumerate() {
+            let e = desired.get(i).copied().unwrap_or(f64::NAN) - qi;
+            sq += e * e;
+            mx = if e.is_nan() {
+                f64::NAN
+            } else {
+                mx.max(e.abs())
+            };
+        }
+        (sq.sqrt(), mx)
+    }
+
+    /// The measured features (what the logs' `features` channel holds): of the true image `px`,
+    /// or the joint positions `q` for a joint-space law.
+    pub fn features_of(features: Features, px: &[Vector2<f64>; 4], q: &[f64], out: &mut Vec<f64>) {
         let centre = quad_centroid(px).unwrap_or_else(Vector2::zeros);
         match features {
+            Features::Joints(n) => out.extend_from_slice(&q[..n.min(q.len())]),
             Features::CentroidArea => out.extend_from_slice(&[centre.x, centre.y, quad_area(px)]),
             Features::Points(1) => out.extend_from_slice(centre.as_slice()),
             Features::Points(_) => px.iter().for_each(|p| out.extend_from_slice(p.as_slice())),
@@ -292,7 +346,9 @@ impl MetricsAccumulator {
         }
     }
 
-    /// Records period `step`; returns its `(error_px, area_error)`.
+    /// Records period `step`; returns its `(error_px, area_error)` — for a joint-space law
+    /// `(‖q_d − q‖ (rad), 0)`, taken against the positions of the last
+    /// [`MetricsAccumulator::record_joints`].
     pub fn record(
         &mut self,
         step: usize,
@@ -300,8 +356,21 @@ impl MetricsAccumulator {
         desired: &[f64],
         tau: &[f64],
     ) -> (f64, f64) {
-        let (err, area_err) = Self::tracking_error(self.features, px, desired);
         self.record_torques(tau);
+        if self.features.is_joint_space() {
+            let (err, mx) = Self::joint_error(&self.q_last[..self.n], desired);
+            if step >= self.last_from {
+                self.sq_sum += err * err;
+                self.n_last += 1;
+                self.m.joint_max_last = if mx.is_nan() {
+                    f64::NAN
+                } else {
+                    self.m.joint_max_last.max(mx)
+                };
+            }
+            return (err, 0.0);
+        }
+        let (err, area_err) = Self::tracking_error(self.features, px, desired);
         if step >= self.last_from {
             self.sq_sum += err * err;
             self.n_last += 1;
@@ -324,13 +393,23 @@ impl MetricsAccumulator {
     /// The summary after `wall_s` seconds of wall time for `duration` simulated seconds.
     pub fn finish(mut self, wall_s: f64, duration: f64) -> Metrics {
         self.m.wall_s = wall_s;
-        self.m.rms_px_last = if self.n_last > 0 {
+        let rms = if self.n_last > 0 {
             (self.sq_sum / self.n_last as f64).sqrt()
         } else if self.m.aborted_at_s.is_some() {
             f64::NAN
         } else {
             0.0
         };
+        if self.m.joint_space {
+            self.m.joint_rms_last = rms;
+            self.m.rms_px_last = f64::NAN;
+            self.m.max_px_last = f64::NAN;
+            self.m.area_err_rel_last = f64::NAN;
+        } else {
+            self.m.rms_px_last = rms;
+            self.m.joint_rms_last = f64::NAN;
+            self.m.joint_max_last = f64::NAN;
+        }
         self.m.realtime_factor = if wall_s > 0.0 {
             duration / wall_s
         } else {
@@ -421,10 +500,56 @@ mod tests {
         );
         let lax = SuccessConfig {
             rms_px_max: 5.0,
+            joint_rms_max: 0.01,
             require_torques_within_limits: false,
             require_joints_within_limits: false,
         };
         evaluate_success(&mut m, &lax, &[("joint_6", true, false)]);
         assert!(m.success && m.failure_reason.is_empty());
+    }
+
+    #[test]
+    fn a_joint_space_law_is_judged_by_its_joint_tracking_error() {
+        let lim = JointLimits {
+            lower: -1.0,
+            upper: 1.0,
+            effort: 10.0,
+            velocity: 2.0,
+        };
+        let names = ["a".to_string(), "b".to_string()];
+        let strict = SuccessConfig {
+            joint_rms_max: 0.004,
+            ..SuccessConfig::default()
+        };
+        let mut a = MetricsAccumulator::new(Features::Joints(2), 10, &[10.0, 10.0])
+            .unwrap()
+            .with_joints(&names, &[lim, lim], &strict)
+            .unwrap();
+        assert!(MetricsAccumulator::new(Features::Joints(3), 10, &[10.0, 10.0]).is_err());
+        let px = [Vector2::zeros(); 4];
+        for step in 0..10 {
+            // error (0.003, 0.004): norm 0.005, counted in the last 20 % (steps 8 and 9)
+            a.record_joints(&[0.1, 0.2], &[0.0, 0.0]);
+            let (e, area) = a.record(step, &px, &[0.103, 0.196], &[1.0, 1.0]);
+            assert!((e - 0.005).abs() < 1e-12 && area == 0.0);
+        }
+        let m = a.snapshot(1.0, 1.0);
+        assert!(m.joint_space && m.rms_px_last.is_nan() && m.max_px_last.is_nan());
+        assert!((m.joint_rms_last - 0.005).abs() < 1e-12);
+        assert!((m.joint_max_last - 0.004).abs() < 1e-12);
+        assert!(!m.success);
+        assert_eq!(m.failure_reason, "joint_rms_last 5.000e-3 rad >= 0.004 rad");
+        let mut m2 = m.clone();
+        evaluate_success(&mut m2, &SuccessConfig::default(), &[]);
+        assert!(m2.success, "{}", m2.failure_reason);
+        // the features of a joint-space law are the joint positions
+        let mut out = Vec::new();
+        MetricsAccumulator::features_of(Features::Joints(2), &px, &[0.1, 0.2], &mut out);
+        assert_eq!(out, vec![0.1, 0.2]);
+        // an image law is not judged by joint error
+        let mut b = acc();
+        b.record_joints(&[0.1, 0.2], &[0.0, 0.0]);
+        let m = b.snapshot(1.0, 1.0);
+        assert!(!m.joint_space && m.joint_rms_last.is_nan() && m.rms_px_last == 0.0);
     }
 }

@@ -110,6 +110,8 @@ pub struct ScenarioController {
     shield: JointLimitShield,
     /// The scenario's `[[faults]]` (checked against the arm's joints at construction).
     faults: Vec<FaultConfig>,
+    /// The designed joint-space trajectory (`[trajectory] kind = "excitation"`).
+    joint_trajectory: Option<crate::identify::FourierTrajectory>,
 }
 
 impl ScenarioController {
@@ -156,6 +158,13 @@ impl ScenarioController {
         });
         let centre0 = quad_centroid(&px0).unwrap_or(Vector2::new(cam.cx, cam.cy));
         let area0 = quad_area(&px0);
+        // A joint-space trajectory is designed here, once, on the arm's nominal (URDF) model.
+        let joint_trajectory = match &s.trajectory {
+            TrajectoryConfig::Excitation(x) => Some(
+                crate::identify::design_from_config(&model, &q0, &tau_limit, x, s.seed)?.trajectory,
+            ),
+            _ => None,
+        };
         let trajectory = match &s.trajectory {
             TrajectoryConfig::Translation {
                 center_px,
@@ -179,6 +188,14 @@ impl ScenarioController {
                 radius: *radius_px,
                 omega: *omega,
             }),
+            // joint space: the image is not tracked; the desired image holds the first one
+            TrajectoryConfig::Excitation(_) => Trajectory::Translation(Translation {
+                center: centre0,
+                amplitude: Vector2::zeros(),
+                area: area0,
+                area_ratio: 0.0,
+                period_s: 1.0,
+            }),
         };
         let desired = Desired {
             trajectory,
@@ -195,8 +212,24 @@ impl ScenarioController {
             desired,
             phi0: &phi0,
             tau_limit: &tau_limit,
+            joint_trajectory: joint_trajectory.as_ref(),
         };
         let servo = (entry.build)(&ctx, &s.controller)?;
+        if joint_trajectory.is_some() && !servo.features().is_joint_space() {
+            return Err(UvsError::Model(format!(
+                "scenario: trajectory.kind = \"excitation\" is a joint-space trajectory; the {} \
+                 law tracks image features (use a joint-space law: controller.kind = \
+                 \"joint-tracking\")",
+                servo.kind()
+            )));
+        }
+        if joint_trajectory.is_none() && servo.features().is_joint_space() {
+            return Err(UvsError::Model(format!(
+                "scenario: the {} law tracks a joint-space trajectory; give [trajectory] kind = \
+                 \"excitation\"",
+                servo.kind()
+            )));
+        }
         if servo.dof() != model.dof() {
             return Err(UvsError::Model(format!(
                 "scenario: the {} law drives {} joints, the arm has {}",
@@ -209,6 +242,7 @@ impl ScenarioController {
         FaultInjector::new(&s.faults, model.joint_names())?;
         let limits = model.joint_limits().to_vec();
         Ok(ScenarioController {
+            joint_trajectory,
             faults: s.faults.clone(),
             safety: s.safety.clone(),
             frame_gate: FrameGate::new(),
@@ -243,6 +277,12 @@ impl ScenarioController {
             self.model.joint_limits(),
             success,
         )
+    }
+
+    /// The joint-space trajectory designed for `[trajectory] kind = "excitation"` (`None` for an
+    /// image-space trajectory).
+    pub fn joint_trajectory(&self) -> Option<&crate::identify::FourierTrajectory> {
+        self.joint_trajectory.as_ref()
     }
 
     /// The law's registry name.
@@ -547,7 +587,7 @@ pub fn run_with(
             ch[1].data.extend_from_slice(&q[..n]);
             ch[2].data.extend_from_slice(&dq[..n]);
             ch[3].data.extend_from_slice(&tau[..n]);
-            MetricsAccumulator::features_of(features, &px, &mut ch[4].data);
+            MetricsAccumulator::features_of(features, &px, &q[..n], &mut ch[4].data);
             ch[5].data.extend_from_slice(tel.desired());
             ch[6].data.push(err);
             ch[7].data.push(area_err);

@@ -59,13 +59,18 @@ pub struct Scenario {
 fn default_rms_px_max() -> f64 {
     1.0
 }
+fn default_joint_rms_max() -> f64 {
+    0.01
+}
 fn default_true() -> bool {
     true
 }
 
 /// `[success]`: the criterion of a successful run, the same on both plants
-/// ([`crate::sim::metrics::evaluate_success`]): the run finished (no abort), the RMS image error
-/// of the last 20 % is below `rms_px_max`, and (when required) every torque and every joint
+/// ([`crate::sim::metrics::evaluate_success`]): the run finished (no abort), the tracking error
+/// of the last 20 % is below its bound — the RMS image error below `rms_px_max` for a law that
+/// tracks image features, the RMS joint error below `joint_rms_max` for a joint-space law
+/// (`controller.kind = "joint-tracking"`) — and (when required) every torque and every joint
 /// stayed within its limits.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -73,6 +78,10 @@ pub struct SuccessConfig {
     /// Largest RMS image error over the last 20 % of the run (px, exclusive).
     #[serde(default = "default_rms_px_max")]
     pub rms_px_max: f64,
+    /// Largest RMS joint-tracking error `‖q_d − q‖` over the last 20 % of the run (rad,
+    /// exclusive), for joint-space laws.
+    #[serde(default = "default_joint_rms_max")]
+    pub joint_rms_max: f64,
     #[serde(default = "default_true")]
     pub require_torques_within_limits: bool,
     /// Joint positions within the URDF limits and speeds within the URDF velocity limits.
@@ -84,6 +93,7 @@ impl Default for SuccessConfig {
     fn default() -> Self {
         SuccessConfig {
             rms_px_max: default_rms_px_max(),
+            joint_rms_max: default_joint_rms_max(),
             require_torques_within_limits: true,
             require_joints_within_limits: true,
         }
@@ -276,6 +286,143 @@ pub enum TrajectoryConfig {
         radius_px: f64,
         omega: f64,
     },
+    /// A joint-space exciting trajectory for identification before servoing
+    /// (docs/identification.md): a finite Fourier series per joint starting at rest at
+    /// `robot.initial_q`, designed at construction for the condition number of the stacked base
+    /// regressor within the joint, velocity, acceleration and torque bounds
+    /// ([`crate::identify::design_excitation`]). Tracked by a joint-space law
+    /// (`controller.kind = "joint-tracking"`).
+    Excitation(ExcitationConfig),
+}
+
+fn default_excitation_period() -> f64 {
+    10.0
+}
+fn default_harmonics() -> usize {
+    5
+}
+fn default_one() -> f64 {
+    1.0
+}
+fn default_excitation_margin() -> f64 {
+    0.2
+}
+fn default_half() -> f64 {
+    0.5
+}
+fn default_acceleration_max() -> f64 {
+    3.0
+}
+fn default_torque_fraction() -> f64 {
+    0.8
+}
+fn default_iterations() -> usize {
+    300
+}
+fn default_samples() -> usize {
+    100
+}
+fn default_friction() -> String {
+    "viscous".into()
+}
+
+/// `[trajectory] kind = "excitation"`: the design of the exciting trajectory.
+///
+/// Joint j moves within `[q0_j − f (q0_j − lo_j), q0_j + f (hi_j − q0_j)]`, `lo_j`, `hi_j` the
+/// URDF limits moved in by `margin_rad` (a continuous joint: `q0_j ± π`) and `f` the
+/// `amplitude_fraction`; its speed within `velocity_fraction` of the URDF velocity limit, its
+/// acceleration within `acceleration_max`, and the nominal model's torque within
+/// `torque_fraction` of the torque limits (a penalty of the design).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ExcitationConfig {
+    /// Period of the series `T = 2π/ω_f` (s); the run may last several periods.
+    #[serde(default = "default_excitation_period")]
+    pub period_s: f64,
+    /// Harmonics per joint (`ω_f, 2ω_f, …, L ω_f`).
+    #[serde(default = "default_harmonics")]
+    pub harmonics: usize,
+    /// Fraction (0, 1] of the room between `initial_q` and each joint's limits (minus the
+    /// margin) the trajectory may use.
+    #[serde(default = "default_one")]
+    pub amplitude_fraction: f64,
+    /// Distance kept from the URDF position limits (rad).
+    #[serde(default = "default_excitation_margin")]
+    pub margin_rad: f64,
+    /// Fraction (0, 1] of the URDF velocity limits.
+    #[serde(default = "default_half")]
+    pub velocity_fraction: f64,
+    /// Acceleration bound (rad/s²).
+    #[serde(default = "default_acceleration_max")]
+    pub acceleration_max: f64,
+    /// Fraction (0, 1] of the torque limits the nominal torque may reach.
+    #[serde(default = "default_torque_fraction")]
+    pub torque_fraction: f64,
+    /// Evaluations of the optimiser: the first 10 are random starts, the rest a (1+1)
+    /// evolution strategy from the best (10 or fewer: random starts only).
+    #[serde(default = "default_iterations")]
+    pub iterations: usize,
+    /// Samples per period at which the condition number is evaluated.
+    #[serde(default = "default_samples")]
+    pub samples: usize,
+    /// Seed of the design (default: the scenario's `seed`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub seed: Option<u64>,
+    /// Friction model of the regressor the design conditions: `"none"`, `"viscous"` or
+    /// `"viscous+coulomb"` (use the one you will identify with).
+    #[serde(default = "default_friction")]
+    pub friction: String,
+}
+
+impl ExcitationConfig {
+    /// Checks the ranges (of a parsed section).
+    pub fn validate(&self) -> Result<()> {
+        let bad = |what: &str| Err(UvsError::Model(format!("scenario: trajectory.{what}")));
+        let frac = |v: f64| v.is_finite() && v > 0.0 && v <= 1.0;
+        if !(self.period_s.is_finite() && self.period_s > 0.0) {
+            return bad("period_s must be positive");
+        }
+        if !(1..=20).contains(&self.harmonics) {
+            return bad("harmonics must be in 1..=20");
+        }
+        if !frac(self.amplitude_fraction) {
+            return bad("amplitude_fraction must be in (0, 1]");
+        }
+        if !(self.margin_rad.is_finite() && self.margin_rad >= 0.0) {
+            return bad("margin_rad must be non-negative");
+        }
+        if !frac(self.velocity_fraction) {
+            return bad("velocity_fraction must be in (0, 1]");
+        }
+        if !(self.acceleration_max.is_finite() && self.acceleration_max > 0.0) {
+            return bad("acceleration_max must be positive (rad/s²)");
+        }
+        if !frac(self.torque_fraction) {
+            return bad("torque_fraction must be in (0, 1]");
+        }
+        if !(1..=100_000).contains(&self.iterations) {
+            return bad("iterations must be in 1..=100000");
+        }
+        if !(10..=10_000).contains(&self.samples) {
+            return bad("samples must be in 10..=10000");
+        }
+        self.friction_model()?;
+        Ok(())
+    }
+
+    /// The friction model named by `friction`.
+    pub fn friction_model(&self) -> Result<crate::identify::Friction> {
+        use crate::identify::Friction;
+        match self.friction.as_str() {
+            "none" => Ok(Friction::None),
+            "viscous" => Ok(Friction::Viscous),
+            "viscous+coulomb" => Ok(Friction::ViscousCoulomb),
+            _ => Err(UvsError::Model(
+                "scenario: trajectory.friction must be \"none\", \"viscous\" or \"viscous+coulomb\""
+                    .into(),
+            )),
+        }
+    }
 }
 
 impl Scenario {
@@ -478,6 +625,12 @@ impl Scenario {
         let sc = &self.success;
         if !(sc.rms_px_max.is_finite() && sc.rms_px_max > 0.0) {
             return bad("success.rms_px_max must be positive (px)");
+        }
+        if !(sc.joint_rms_max.is_finite() && sc.joint_rms_max > 0.0) {
+            return bad("success.joint_rms_max must be positive (rad)");
+        }
+        if let TrajectoryConfig::Excitation(x) = &self.trajectory {
+            x.validate()?;
         }
         crate::sim::faults::validate(&self.faults, None)?;
         let e = &self.estimates;
