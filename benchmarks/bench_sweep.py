@@ -22,6 +22,7 @@ from pathlib import Path
 
 from uvs import scenarios
 from uvs.sweep import sweep
+from uvs.sweep.envelope import ENVELOPE_DIR
 
 
 def _cpu() -> float:
@@ -42,7 +43,10 @@ def main() -> None:
     ap.add_argument("--baseline", type=int, default=0, help="also time this many uvs.run_rust")
     ap.add_argument("--json")
     args = ap.parse_args()
-    names = [args.only] if args.only else scenarios.names()
+    # the scenarios with a default envelope (gen3-excitation, identification before servoing,
+    # has no image task to sweep)
+    swept = [n for n in scenarios.names() if (ENVELOPE_DIR / f"{n}.toml").is_file()]
+    names = [args.only] if args.only else swept
     out = []
     if args.baseline:
         import uvs

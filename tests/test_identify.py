@@ -161,9 +161,19 @@ def test_bad_input_raises_value_error_naming_the_argument(robot, rust_log):
         )
 
 
-def test_pybullet_identified_parameters_predict_held_out_torques(robot, traj):
+def test_pybullet_identified_parameters_predict_held_out_torques(robot):
+    """Identification before servoing in PyBullet: the built-in gen3-excitation scenario
+    (`[trajectory] kind = "excitation"`, the joint-tracking law) run in the lab — the camera only
+    looks on (ideal vision: nothing is rendered) — with PyBullet's jointDamping 0.1."""
     pytest.importorskip("pybullet")
-    logs = ident.run_excitation_pybullet(traj, robot, duration=20.0, damping=0.1)
+    from uvs.lab import run_pybullet
+
+    sc = uvs.scenarios.load("gen3-excitation", {"robot": {"damping": 0.1}})
+    run_logs, m = run_pybullet(sc, vision="ideal", progress=False, with_logs=True)
+    assert m["success"] and m["joints_within_limits"], m["failure_reason"]
+    assert m["joint_space"] and m["joint_rms_last"] < 1e-3
+    logs = {k: run_logs[k] for k in ("t", "q", "dq", "tau")}
+    assert logs["t"].size == 20000  # every period (log_every = 1)
     # Noise-free, PyBullet's Featherstone dynamics and the Rust regressor agree to rounding,
     # PyBullet's jointDamping included (identified as viscous friction).
     res = uvs.identify(logs, robot, holdout=0.3)
@@ -216,3 +226,35 @@ def test_identify_reads_the_logs_of_uvs_run(tmp_path):
     assert main(["identify", str(logs), "--out", str(out)]) == 0
     d = json.loads(out.read_text())
     assert d["holdout_error_total"] < 0.02
+
+
+def test_identify_before_servoing_with_the_excitation_scenario(tmp_path, capsys):
+    """The two commands of docs/identification.md: `uvs run gen3-excitation --plant rust --logs
+    run.parquet` (the exciting trajectory tracked within the joint limits, every period logged)
+    and `uvs identify run.parquet --out id.json` (the run's own arm and truth, read from the
+    log): the base parameters to 1e-6 relative without noise."""
+    pytest.importorskip("pyarrow")
+    from uvs.cli import main
+
+    logs, mpath, out = tmp_path / "run.parquet", tmp_path / "m.json", tmp_path / "id.json"
+    argv = ["run", "gen3-excitation", "--plant", "rust", "--logs", str(logs)]
+    assert main(argv + ["--metrics", str(mpath)]) == 0
+    m = json.loads(mpath.read_text())
+    assert m["success"] and m["joint_space"] and m["joints_within_limits"]
+    assert m["torque_within_limits"] and m["saturated_steps"] == 0
+    assert m["joint_rms_last"] < 1e-3 and m["rms_px_last"] is None
+    assert m["min_joint_margin"] > 0.15  # the trajectory keeps its 0.2 rad margin
+    printed = capsys.readouterr().out
+    assert "joint_rms_last" in printed and "rms_px_last" not in printed
+    assert main(["identify", str(logs), "--out", str(out)]) == 0
+    assert "gen3-excitation" in capsys.readouterr().out
+    d = json.loads(out.read_text())
+    beta, true = np.array(d["beta"]), np.array(d["beta_true"])
+    rel = np.abs(beta - true) / np.maximum(np.abs(true), 1e-3 * np.abs(true).max())
+    assert rel.max() < 1e-6, rel.max()
+    assert d["holdout_error_total"] < 1e-8 and d["rank"] == 26
+    # the designed trajectory is the one the scenario's controller tracks
+    ctl = uvs.ScenarioController("gen3-excitation")
+    tr = ctl.joint_trajectory()
+    assert ctl.joint_space and ctl.points == 0 and tr["a"].shape == (4, 5)
+    np.testing.assert_allclose(tr["q0"], ident.Q_EXCITE)

@@ -84,12 +84,22 @@ def test_pybullet_plant_matches_rust_plant_with_ideal_vision(name):
     n = len(run.logs["t"])
     assert n == len(logs["t"]) == int(round(3.0 / sc["dt"])) // sc["log_every"]
     np.testing.assert_allclose(run.logs["t"], logs["t"], atol=1e-12)
+    np.testing.assert_allclose(run.logs["q"], logs["q"], atol=1e-5)
+    np.testing.assert_allclose(run.logs["tau"], logs["tau"], atol=1e-2)
+    if m["joint_space"]:
+        # gen3-excitation: the joint-tracking law needs no image; its error is ‖q_d − q‖ (rad)
+        assert np.ptp(run.logs["q"], axis=0).min() > 0.01  # every joint moves
+        np.testing.assert_allclose(run.logs["error_px"], logs["error_px"], atol=2e-5)
+        np.testing.assert_allclose(run.logs["desired"], logs["desired"], atol=1e-12)
+        assert m["rms_px_last"] is None and mr["rms_px_last"] is None
+        assert abs(m["joint_rms_last"] - mr["joint_rms_last"]) < 2e-5
+        assert m["success"] and mr["success"], (m["failure_reason"], mr["failure_reason"])
+        assert m["frames"] == mr["frames"]
+        return
     # the arm moves (the error varies by a fraction of a pixel or more): agreement to 1e-4 px
     # is not a coincidence
     assert np.ptp(run.logs["error_px"]) > 0.3
     np.testing.assert_allclose(run.logs["error_px"], logs["error_px"], atol=5e-4)
-    np.testing.assert_allclose(run.logs["q"], logs["q"], atol=1e-5)
-    np.testing.assert_allclose(run.logs["tau"], logs["tau"], atol=1e-2)
     assert abs(m["rms_px_last"] - mr["rms_px_last"]) < 1e-4
     assert m["frames"] == mr["frames"] and m["frames_lost"] == 0
 

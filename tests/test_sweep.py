@@ -73,6 +73,11 @@ def _identical(a, b):
 
 def test_builtin_envelopes_load_and_check():
     for name in scenarios.names():
+        if scenarios.load(name)["trajectory"]["kind"] == "excitation":
+            # identification before servoing: no image task, no envelope to sweep
+            with pytest.raises(ValueError, match="no built-in envelope"):
+                Envelope.load(name)
+            continue
         env = Envelope.load(name)
         assert env.base["name"] == name
         env.check([env.base["controller"]["kind"]])

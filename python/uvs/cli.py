@@ -143,9 +143,7 @@ def _summary(metrics: dict) -> str:
     lines = [head + ":"]
     keys = SUMMARY_KEYS
     if metrics.get("joint_space"):  # a joint-space law: its tracking error, no image metrics
-        keys = JOINT_SPACE_KEYS + tuple(
-            (k, lbl) for k, lbl in SUMMARY_KEYS if k not in _IMAGE_KEYS
-        )
+        keys = JOINT_SPACE_KEYS + tuple((k, lbl) for k, lbl in SUMMARY_KEYS if k not in _IMAGE_KEYS)
     for k, label in keys:  # key (as in --json / --metrics), value, meaning
         if k in metrics:
             lines.append(f"  {k:<22} {_fmt(metrics[k]):<10}  {label}")
@@ -336,7 +334,7 @@ def cmd_scenarios(_args) -> int:
     for name in scenarios.names():
         sc = scenarios.load(name)
         first = " ".join(sc.get("description", "").split())
-        print(f"{name:<20} {sc['controller']['kind']:<9} {first[:90]}")
+        print(f"{name:<20} {sc['controller']['kind']:<14} {first[:90]}")
     return 0
 
 
@@ -504,9 +502,7 @@ def cmd_identify(args) -> int:
         stride=args.stride,
         holdout=args.holdout,
         ridge=args.ridge,
-        params_true=(
-            ident.true_parameters(meta, args.friction) if meta.get("phi_true") else None
-        ),
+        params_true=(ident.true_parameters(meta, args.friction) if meta.get("phi_true") else None),
     )
     print(f"{res.rank} base parameters, cond {res.cond:.4g} (column-scaled {res.cond_scaled:.4g})")
     print(f"  held-out torque error {res.holdout_error_total:.3%} ({res.n_holdout} samples)")
