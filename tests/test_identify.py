@@ -1,6 +1,7 @@
 """Offline identification from Python: base parameters, recovery on the Rust plant, Parquet logs,
 the CLI, the adaptive comparison, and prediction of held-out torques in PyBullet."""
 
+import importlib.util
 import json
 
 import numpy as np
@@ -168,10 +169,12 @@ def test_pybullet_identified_parameters_predict_held_out_torques(robot):
     pytest.importorskip("pybullet")
     from uvs.lab import run_pybullet
 
-    sc = uvs.scenarios.load("gen3-excitation", {"robot": {"damping": 0.1}})
+    # the damping is unknown to the law's nominal model: the light wrist then lags by ~2e-2 rad
+    over = {"robot": {"damping": 0.1}, "success": {"joint_rms_max": 0.05}}
+    sc = uvs.scenarios.load("gen3-excitation", over)
     run_logs, m = run_pybullet(sc, vision="ideal", progress=False, with_logs=True)
     assert m["success"] and m["joints_within_limits"], m["failure_reason"]
-    assert m["joint_space"] and m["joint_rms_last"] < 1e-3
+    assert m["joint_space"] and m["joint_rms_last"] < 0.05
     logs = {k: run_logs[k] for k in ("t", "q", "dq", "tau")}
     assert logs["t"].size == 20000  # every period (log_every = 1)
     # Noise-free, PyBullet's Featherstone dynamics and the Rust regressor agree to rounding,
@@ -248,6 +251,10 @@ def test_identify_before_servoing_with_the_excitation_scenario(tmp_path, capsys)
     assert "joint_rms_last" in printed and "rms_px_last" not in printed
     assert main(["identify", str(logs), "--out", str(out)]) == 0
     assert "gen3-excitation" in capsys.readouterr().out
+    if importlib.util.find_spec("matplotlib") is not None:  # `uvs plot`: q against q_d
+        assert main(["plot", str(logs), "--out", str(tmp_path / "fig")]) == 0
+        assert (tmp_path / "fig" / "joint_trajectory.png").is_file()
+        assert not (tmp_path / "fig" / "image_trajectory.png").exists()
     d = json.loads(out.read_text())
     beta, true = np.array(d["beta"]), np.array(d["beta_true"])
     rel = np.abs(beta - true) / np.maximum(np.abs(true), 1e-3 * np.abs(true).max())

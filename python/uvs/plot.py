@@ -9,7 +9,9 @@
 * ``estimates.png`` — every camera estimate normalised by its initial value;
 * ``lyapunov.png`` — the Lyapunov function V;
 
-each with sim time on the x axis where it applies, and returns their paths.
+for a joint-space law (``joint-tracking``, identification before servoing) ``joint_trajectory.png``
+— each joint's q against q_d over time — replaces the image trajectory, and ``errors.png`` shows
+``‖q_d − q‖`` (rad); each with sim time on the x axis where it applies, and returns their paths.
 """
 
 from __future__ import annotations
@@ -25,7 +27,8 @@ __all__ = ["FIGURES", "plot_logs", "plot_file"]
 
 #: The figures :func:`plot_logs` writes (file stem -> what it shows).
 FIGURES = {
-    "image_trajectory": "features in the image plane vs the desired trajectory",
+    "image_trajectory": "features in the image plane vs the desired trajectory (a joint-space "
+    "law: joint_trajectory, q and q_d over time)",
     "errors": "image error and relative area error over time",
     "torques": "joint torques over time",
     "estimates": "camera estimates normalised by their initial value",
@@ -49,10 +52,13 @@ def plot_logs(
     columns: Mapping[str, list[str]] | None = None,
     title: str = "",
     dpi: int = 150,
+    joint_space: bool = False,
 ) -> list[Path]:
     """Write the figures of :data:`FIGURES` for ``logs`` into ``out_dir`` (created if missing;
     its parent must exist). ``columns``: component names per channel (as from
-    `uvs.results.load_logs`) for the legends."""
+    `uvs.results.load_logs`) for the legends. ``joint_space``: the logs of a joint-space law
+    (features and desired are q and q_d): ``joint_trajectory.png`` instead of the image
+    trajectory."""
     from uvs.results import channel_columns
 
     plt = _pyplot()
@@ -84,31 +90,43 @@ def plot_logs(
         plt.close(fig)
         paths.append(p)
 
-    # image trajectory: u, v pairs of features and desired
-    fig, ax = plt.subplots(figsize=(5.5, 4.5))
-    if "features" in arr and "desired" in arr:
-        f, d = arr["features"], arr["desired"]
-        npts = 1 if f.shape[1] == 3 else f.shape[1] // 2
-        for i in range(npts):
-            lab = "" if npts == 1 else f" {i}"
-            ax.plot(f[:, 2 * i], f[:, 2 * i + 1], lw=1.2, label=f"actual{lab}")
-            ax.plot(d[:, 2 * i], d[:, 2 * i + 1], "--", lw=1.0, label=f"desired{lab}")
-            ax.plot(f[0, 2 * i], f[0, 2 * i + 1], "o", ms=4, color="k")
-    elif "corners" in arr:
-        c = arr["corners"].reshape(len(t), -1, 2).mean(axis=1)
-        ax.plot(c[:, 0], c[:, 1], lw=1.2, label="marker centre")
-    ax.invert_yaxis()  # image v grows downwards
-    ax.set_aspect("equal", adjustable="datalim")
-    ax.set(xlabel="u (px)", ylabel="v (px)", title=f"{prefix}image trajectory")
-    ax.legend(fontsize=8)
-    save(fig, "image_trajectory")
+    if joint_space and "features" in arr and "desired" in arr:
+        # joint trajectory: q (solid) against q_d (dashed), per joint
+        fig, ax = plt.subplots(figsize=(6.5, 3.8))
+        f, d = arr["features"].reshape(len(t), -1), arr["desired"].reshape(len(t), -1)
+        for j, n in enumerate(names("features")):
+            (line,) = ax.plot(t, f[:, j], lw=1.2, label=n)
+            ax.plot(t, d[:, j], "--", lw=1.0, color=line.get_color())
+        ax.set(xlabel="t (s)", ylabel="q (rad)", title=f"{prefix}joint trajectory (dashed: q_d)")
+        ax.legend(fontsize=8, ncol=2)
+        save(fig, "joint_trajectory")
+    else:
+        # image trajectory: u, v pairs of features and desired
+        fig, ax = plt.subplots(figsize=(5.5, 4.5))
+        if "features" in arr and "desired" in arr:
+            f, d = arr["features"], arr["desired"]
+            npts = 1 if f.shape[1] == 3 else f.shape[1] // 2
+            for i in range(npts):
+                lab = "" if npts == 1 else f" {i}"
+                ax.plot(f[:, 2 * i], f[:, 2 * i + 1], lw=1.2, label=f"actual{lab}")
+                ax.plot(d[:, 2 * i], d[:, 2 * i + 1], "--", lw=1.0, label=f"desired{lab}")
+                ax.plot(f[0, 2 * i], f[0, 2 * i + 1], "o", ms=4, color="k")
+        elif "corners" in arr:
+            c = arr["corners"].reshape(len(t), -1, 2).mean(axis=1)
+            ax.plot(c[:, 0], c[:, 1], lw=1.2, label="marker centre")
+        ax.invert_yaxis()  # image v grows downwards
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.set(xlabel="u (px)", ylabel="v (px)", title=f"{prefix}image trajectory")
+        ax.legend(fontsize=8)
+        save(fig, "image_trajectory")
 
     # errors
     has_area = "area_error" in arr and np.any(arr["area_error"] != 0)
     fig, axes = plt.subplots(2 if has_area else 1, 1, sharex=True, figsize=(6.5, 4.5))
     axes = np.atleast_1d(axes)
     axes[0].plot(t, arr["error_px"], lw=1.0)
-    axes[0].set(ylabel="image error (px)", title=f"{prefix}tracking errors")
+    ylabel = "joint error ‖q_d − q‖ (rad)" if joint_space else "image error (px)"
+    axes[0].set(ylabel=ylabel, title=f"{prefix}tracking errors")
     axes[0].set_yscale("log" if np.all(arr["error_px"] > 0) else "linear")
     if has_area:
         axes[1].plot(t, 100 * arr["area_error"], lw=1.0)
@@ -159,4 +177,5 @@ def plot_file(path: str | os.PathLike, out_dir: str | os.PathLike) -> list[Path]
     logs, info = load_logs(path)
     sc = info.get("scenario") or {}
     title = f"{sc.get('name', Path(path).stem)} ({info.get('plant') or '?'})"
-    return plot_logs(logs, out_dir, columns=info["columns"], title=title)
+    joint_space = bool((info.get("metrics") or {}).get("joint_space"))
+    return plot_logs(logs, out_dir, columns=info["columns"], title=title, joint_space=joint_space)

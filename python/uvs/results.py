@@ -150,6 +150,9 @@ def load_logs(path: str | os.PathLike) -> tuple[dict[str, np.ndarray], dict[str,
     n = table.num_rows
     for name, spec in layout.items():
         cols = [table.column(c).to_numpy() for c in spec["columns"]]
+        if not cols:  # a channel of width 0 (e.g. the estimates of a law that estimates none)
+            logs[name] = np.zeros((n, *spec["shape"]), dtype=np.float64)
+            continue
         a = np.stack(cols, axis=1) if len(cols) > 1 or spec["shape"] else cols[0]
         logs[name] = np.asarray(a, dtype=np.float64).reshape(n, *spec["shape"])
     info = {
