@@ -2,6 +2,7 @@
 //! for the whole batch (`uvs_core::sim::batch`). Metrics only; a run that fails is its error
 //! message, never an exception.
 
+use crate::convert::{arg, Positive};
 use crate::sim::metrics_dict;
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
@@ -21,7 +22,7 @@ fn sim_run_batch<'py>(
     py: Python<'py>,
     scenarios: Vec<String>,
     urdfs: Vec<String>,
-    duration: Option<f64>,
+    #[pyo3(from_py_with = arg::duration)] duration: Option<Positive>,
     threads: usize,
 ) -> PyResult<Bound<'py, PyList>> {
     if urdfs.len() != scenarios.len() {
@@ -31,11 +32,7 @@ fn sim_run_batch<'py>(
             urdfs.len()
         )));
     }
-    if let Some(d) = duration {
-        if !(d.is_finite() && d > 0.0) {
-            return Err(PyValueError::new_err("duration: must be positive"));
-        }
-    }
+    let duration = duration.map(|d| d.0);
     if threads > 1024 {
         return Err(PyValueError::new_err("threads: at most 1024"));
     }

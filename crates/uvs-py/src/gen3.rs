@@ -1,24 +1,27 @@
 //! `uvs._core` bindings of `uvs_core::gen3` (Leite–Lizarralde §1.1).
 
-use crate::convert::{core_err, to_py_matrix, to_py_vector, vector};
+use crate::convert::{arg, core_err, to_py_matrix, to_py_vector, Vector};
 use numpy::{PyArray1, PyArray2};
 use pyo3::prelude::*;
 use uvs_core::gen3::{self, Links};
 
 /// Pose (4×4) of the target frame from Table 2 for θ1…θ7.
 #[pyfunction]
-fn gen3_fk_dh<'py>(py: Python<'py>, q7: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyArray2<f64>>> {
-    let q = vector::<7>("q7", q7)?;
-    let mut arr = [0.0; 7];
-    arr.copy_from_slice(q.as_slice());
-    let pose = gen3::fk_dh(&arr).map_err(core_err)?;
+fn gen3_fk_dh<'py>(
+    py: Python<'py>,
+    #[pyo3(from_py_with = arg::q7)] q7: Vector<7>,
+) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    let pose = gen3::fk_dh(&q7.0.into()).map_err(core_err)?;
     Ok(to_py_matrix(py, &pose.to_homogeneous()))
 }
 
 /// `[p_x, p_y, p_z, φ]` of the reduced model, theta = [θ1, θ2, θ4, θ6].
 #[pyfunction]
-fn gen3_fk<'py>(py: Python<'py>, theta: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyArray1<f64>>> {
-    let th = vector::<4>("theta", theta)?;
+fn gen3_fk<'py>(
+    py: Python<'py>,
+    #[pyo3(from_py_with = arg::theta)] theta: Vector<4>,
+) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    let th = theta.0;
     Ok(to_py_vector(
         py,
         &gen3::fk(&Links::SEED, &th).map_err(core_err)?,
@@ -29,9 +32,9 @@ fn gen3_fk<'py>(py: Python<'py>, theta: &Bound<'py, PyAny>) -> PyResult<Bound<'p
 #[pyfunction]
 fn gen3_jacobian<'py>(
     py: Python<'py>,
-    theta: &Bound<'py, PyAny>,
+    #[pyo3(from_py_with = arg::theta)] theta: Vector<4>,
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
-    let th = vector::<4>("theta", theta)?;
+    let th = theta.0;
     Ok(to_py_matrix(
         py,
         &gen3::jacobian(&Links::SEED, &th).map_err(core_err)?,
@@ -42,9 +45,9 @@ fn gen3_jacobian<'py>(
 #[pyfunction]
 fn gen3_expand<'py>(
     py: Python<'py>,
-    theta: &Bound<'py, PyAny>,
+    #[pyo3(from_py_with = arg::theta)] theta: Vector<4>,
 ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-    let th = vector::<4>("theta", theta)?;
+    let th = theta.0;
     Ok(PyArray1::from_slice(py, &gen3::expand(&th)))
 }
 

@@ -11,59 +11,54 @@ use uvs_core::identify::{
 };
 use uvs_core::sim::scenario::Scenario;
 
-use crate::convert::{core_err, dvector, f64_array, to_py_dmatrix};
+use crate::convert::{
+    arg, arg_error, core_err, run_err, to_py_dmatrix, ArgError, Convert, FloatVec, NonNegative,
+    Positive, Table,
+};
 use crate::dynamics::RobotModel;
 
-/// A (rows, n) float array as a row-major vector; `n` checked.
-fn table(name: &str, obj: &Bound<'_, PyAny>, n: usize) -> PyResult<(usize, Vec<f64>)> {
-    let arr = f64_array(name, obj)?;
-    let v = arr.as_array();
-    let shape = v.shape().to_vec();
-    let ok = match shape.len() {
-        2 => shape[1] == n,
-        1 => n == 1,
-        _ => false,
-    };
-    if !ok {
-        return Err(PyValueError::new_err(format!(
-            "{name}: expected shape (rows, {n}), got {shape:?}"
-        )));
-    }
-    let data: Vec<f64> = v.iter().copied().collect();
-    if data.iter().any(|x| !x.is_finite()) {
-        return Err(PyValueError::new_err(format!(
-            "{name}: contains a non-finite value"
-        )));
-    }
-    Ok((shape[0], data))
-}
-
-fn joint_log(
-    n: usize,
-    t: &Bound<'_, PyAny>,
-    q: &Bound<'_, PyAny>,
-    dq: &Bound<'_, PyAny>,
-    tau: &Bound<'_, PyAny>,
-) -> PyResult<JointLog> {
-    let t = dvector("t", t)?;
-    let (rq, q) = table("q", q, n)?;
-    let (rdq, dq) = table("dq", dq, n)?;
-    let (rt, tau) = table("tau", tau, n)?;
-    for (name, r) in [("q", rq), ("dq", rdq), ("tau", rt)] {
+/// A joint log of a robot with `n` joints: `t` (rows,), `q`, `dq`, `tau` (rows, n).
+fn joint_log(n: usize, t: FloatVec, q: Table, dq: Table, tau: Table) -> PyResult<JointLog> {
+    let (q, dq, tau) = (
+        q.with_cols("q", n)?,
+        dq.with_cols("dq", n)?,
+        tau.with_cols("tau", n)?,
+    );
+    for (name, r) in [("q", q.rows), ("dq", dq.rows), ("tau", tau.rows)] {
         if r != t.len() {
-            return Err(PyValueError::new_err(format!(
-                "{name}: {r} rows, but t has {} samples",
-                t.len()
-            )));
+            return Err(arg_error(
+                name,
+                format!("{r} rows, but t has {} samples", t.len()),
+            ));
         }
     }
     Ok(JointLog {
         dof: n,
-        t,
-        q,
-        dq,
-        tau,
+        t: t.as_slice().to_vec(),
+        q: q.data,
+        dq: dq.data,
+        tau: tau.data,
     })
+}
+
+/// The weighting of the least squares: `"per-joint"`, `"uniform"` or per-joint sigmas.
+struct WeightingArg(Weighting);
+
+impl<'py> Convert<'py> for WeightingArg {
+    fn convert(obj: &Bound<'py, PyAny>) -> Result<Self, ArgError> {
+        if let Ok(s) = obj.extract::<String>() {
+            return match s.as_str() {
+                "per-joint" => Ok(WeightingArg(Weighting::PerJoint)),
+                "uniform" => Ok(WeightingArg(Weighting::Uniform)),
+                _ => Err(ArgError::Msg(
+                    "expected \"per-joint\", \"uniform\" or per-joint sigmas".into(),
+                )),
+            };
+        }
+        Ok(WeightingArg(Weighting::Sigma(
+            FloatVec::convert(obj)?.as_slice().to_vec(),
+        )))
+    }
 }
 
 fn friction(s: &str) -> PyResult<Friction> {
@@ -76,29 +71,14 @@ fn options(
     cutoff_hz: Option<f64>,
     stride: usize,
     holdout: f64,
-    weighting: &Bound<'_, PyAny>,
+    weighting: Weighting,
     ridge: f64,
     base_samples: usize,
     seed: u64,
 ) -> PyResult<IdentifyOptions> {
-    let weighting = if let Ok(s) = weighting.extract::<String>() {
-        match s.as_str() {
-            "per-joint" => Weighting::PerJoint,
-            "uniform" => Weighting::Uniform,
-            _ => {
-                return Err(PyValueError::new_err(
-                    "weighting: expected \"per-joint\", \"uniform\" or per-joint sigmas",
-                ))
-            }
-        }
-    } else {
-        Weighting::Sigma(dvector("weighting", weighting)?)
-    };
-    if let Some(c) = cutoff_hz {
-        if !(c.is_finite() && c > 0.0) {
-            return Err(PyValueError::new_err("cutoff_hz: must be positive"));
-        }
-    }
+    let cutoff_hz = cutoff_hz
+        .map(|c| Positive::new("cutoff_hz", c).map(|c| c.0))
+        .transpose()?;
     Ok(IdentifyOptions {
         friction: friction(friction_s)?,
         cutoff_hz,
@@ -138,31 +118,28 @@ fn base_dict<'py>(py: Python<'py>, d: &Bound<'py, PyDict>, base: &BaseParameters
 fn identify_log<'py>(
     py: Python<'py>,
     robot: &RobotModel,
-    t: &Bound<'py, PyAny>,
-    q: &Bound<'py, PyAny>,
-    dq: &Bound<'py, PyAny>,
-    tau: &Bound<'py, PyAny>,
+    #[pyo3(from_py_with = arg::t)] t: FloatVec,
+    #[pyo3(from_py_with = arg::q)] q: Table,
+    #[pyo3(from_py_with = arg::dq)] dq: Table,
+    #[pyo3(from_py_with = arg::tau)] tau: Table,
     friction: &str,
     cutoff_hz: Option<f64>,
     stride: usize,
     holdout: f64,
-    weighting: Option<&Bound<'py, PyAny>>,
+    #[pyo3(from_py_with = arg::weighting)] weighting: Option<WeightingArg>,
     ridge: f64,
     base_samples: usize,
     seed: u64,
 ) -> PyResult<Bound<'py, PyDict>> {
     let model = robot.model();
     let log = joint_log(model.dof(), t, q, dq, tau)?;
-    let w = match weighting {
-        Some(w) => w.clone(),
-        None => "per-joint".into_pyobject(py)?.into_any(),
-    };
+    let w = weighting.map_or(Weighting::PerJoint, |w| w.0);
     let opts = options(
         friction,
         cutoff_hz,
         stride,
         holdout,
-        &w,
+        w,
         ridge,
         base_samples,
         seed,
@@ -204,11 +181,11 @@ fn identify_log<'py>(
 fn identify_predict<'py>(
     py: Python<'py>,
     robot: &RobotModel,
-    t: &Bound<'py, PyAny>,
-    q: &Bound<'py, PyAny>,
-    dq: &Bound<'py, PyAny>,
-    tau: &Bound<'py, PyAny>,
-    params: &Bound<'py, PyAny>,
+    #[pyo3(from_py_with = arg::t)] t: FloatVec,
+    #[pyo3(from_py_with = arg::q)] q: Table,
+    #[pyo3(from_py_with = arg::dq)] dq: Table,
+    #[pyo3(from_py_with = arg::tau)] tau: Table,
+    #[pyo3(from_py_with = arg::params)] params: FloatVec,
     friction: &str,
     cutoff_hz: Option<f64>,
     stride: usize,
@@ -219,29 +196,31 @@ fn identify_predict<'py>(
     let model = robot.model();
     let n = model.dof();
     let log = joint_log(n, t, q, dq, tau)?;
-    let pi = dvector("params", params)?;
-    let w = "per-joint".into_pyobject(py)?.into_any();
     let opts = options(
         friction,
         cutoff_hz,
         stride,
         holdout,
-        &w,
+        Weighting::PerJoint,
         0.0,
         base_samples,
         seed,
     )?;
     let base = id::base_parameters(model, opts.friction, opts.base_samples, opts.seed)
         .map_err(core_err)?;
-    if pi.len() != base.n_standard {
-        return Err(PyValueError::new_err(format!(
-            "params: expected length {} (10 per body then friction), got {}",
-            base.n_standard,
-            pi.len()
-        )));
+    if params.len() != base.n_standard {
+        return Err(arg_error(
+            "params",
+            format!(
+                "expected length {} (10 per body then friction), got {}",
+                base.n_standard,
+                params.len()
+            ),
+        ));
     }
+    let pi = params.as_slice();
     let (pred, meas, per, total) = py
-        .detach(|| id::predict_standard(model, &base, &log, &opts, &pi))
+        .detach(|| id::predict_standard(model, &base, &log, &opts, pi))
         .map_err(core_err)?;
     let rows = pred.len() / n;
     pyo3::types::PyTuple::new(
@@ -284,30 +263,26 @@ fn trajectory_dict<'py>(py: Python<'py>, tr: &FourierTrajectory) -> PyResult<Bou
     Ok(d)
 }
 
-fn trajectory_arg(
-    period_s: f64,
-    q0: &Bound<'_, PyAny>,
-    a: &Bound<'_, PyAny>,
-    b: &Bound<'_, PyAny>,
-) -> PyResult<FourierTrajectory> {
-    let q0 = dvector("q0", q0)?;
+fn trajectory(period_s: f64, q0: FloatVec, a: Table, b: Table) -> PyResult<FourierTrajectory> {
     let n = q0.len();
-    let aa = f64_array("a", a)?;
-    let shape = aa.as_array().shape().to_vec();
-    if shape.len() != 2 || shape[0] != n || shape[1] == 0 {
-        return Err(PyValueError::new_err(format!(
-            "a: expected shape ({n}, harmonics), got {shape:?}"
-        )));
+    if a.rows != n || a.cols == 0 {
+        return Err(arg_error(
+            "a",
+            format!(
+                "expected shape ({n}, harmonics), got ({}, {})",
+                a.rows, a.cols
+            ),
+        ));
     }
-    let l = shape[1];
-    let (_, av) = table("a", a, l)?;
-    let (rb, bv) = table("b", b, l)?;
-    if rb != n {
-        return Err(PyValueError::new_err(format!(
-            "b: expected shape ({n}, {l}), got ({rb}, {l})"
-        )));
+    let l = a.cols;
+    let b = b.with_cols("b", l)?;
+    if b.rows != n {
+        return Err(arg_error(
+            "b",
+            format!("expected shape ({n}, {l}), got ({}, {l})", b.rows),
+        ));
     }
-    FourierTrajectory::new(period_s, l, &q0, &av, &bv).map_err(core_err)
+    FourierTrajectory::new(period_s, l, q0.as_slice(), &a.data, &b.data).map_err(core_err)
 }
 
 /// Designs an exciting Fourier trajectory for `robot` starting at rest at `q0`: dict with the
@@ -320,7 +295,7 @@ fn trajectory_arg(
 fn identify_design_excitation<'py>(
     py: Python<'py>,
     robot: &RobotModel,
-    q0: &Bound<'py, PyAny>,
+    #[pyo3(from_py_with = arg::q0)] q0: FloatVec,
     period_s: f64,
     harmonics: usize,
     samples: usize,
@@ -333,14 +308,7 @@ fn identify_design_excitation<'py>(
     torque_fraction: f64,
 ) -> PyResult<Bound<'py, PyDict>> {
     let model = robot.model();
-    let q0 = dvector("q0", q0)?;
-    if q0.len() != model.dof() {
-        return Err(PyValueError::new_err(format!(
-            "q0: expected length {}, got {}",
-            model.dof(),
-            q0.len()
-        )));
-    }
+    let q0 = q0.with_len("q0", model.dof())?;
     let f = self::friction(friction)?;
     for (name, v) in [
         ("period_s", period_s),
@@ -348,9 +316,7 @@ fn identify_design_excitation<'py>(
         ("acceleration", acceleration),
         ("torque_fraction", torque_fraction),
     ] {
-        if !(v.is_finite() && v > 0.0) {
-            return Err(PyValueError::new_err(format!("{name}: must be positive")));
-        }
+        Positive::new(name, v)?;
     }
     if harmonics == 0 {
         return Err(PyValueError::new_err("harmonics: must be at least 1"));
@@ -368,13 +334,13 @@ fn identify_design_excitation<'py>(
             let base = id::base_parameters(model, f, 400, seed)?;
             let bounds = ExcitationBounds::from_model(
                 model,
-                &q0,
+                q0,
                 margin,
                 velocity_fraction,
                 acceleration,
                 torque_fraction,
             )?;
-            id::design_excitation(model, &base, &q0, &bounds, &opts)
+            id::design_excitation(model, &base, q0, &bounds, &opts)
         })
         .map_err(core_err)?;
     let d = trajectory_dict(py, &ex.trajectory)?;
@@ -389,13 +355,13 @@ fn identify_design_excitation<'py>(
 fn identify_fourier_eval<'py>(
     py: Python<'py>,
     period_s: f64,
-    q0: &Bound<'py, PyAny>,
-    a: &Bound<'py, PyAny>,
-    b: &Bound<'py, PyAny>,
-    t: &Bound<'py, PyAny>,
+    #[pyo3(from_py_with = arg::q0)] q0: FloatVec,
+    #[pyo3(from_py_with = arg::a)] a: Table,
+    #[pyo3(from_py_with = arg::b)] b: Table,
+    #[pyo3(from_py_with = arg::t)] t: FloatVec,
 ) -> PyResult<Bound<'py, pyo3::types::PyTuple>> {
-    let tr = trajectory_arg(period_s, q0, a, b)?;
-    let t = dvector("t", t)?;
+    let tr = trajectory(period_s, q0, a, b)?;
+    let t = t.as_slice();
     let n = tr.dof();
     let (mut q, mut dq, mut ddq) = (
         vec![0.0; t.len() * n],
@@ -443,30 +409,26 @@ fn identify_run_excitation<'py>(
     plant: &RobotModel,
     nominal: &RobotModel,
     period_s: f64,
-    q0: &Bound<'py, PyAny>,
-    a: &Bound<'py, PyAny>,
-    b: &Bound<'py, PyAny>,
+    #[pyo3(from_py_with = arg::q0)] q0: FloatVec,
+    #[pyo3(from_py_with = arg::a)] a: Table,
+    #[pyo3(from_py_with = arg::b)] b: Table,
     duration: f64,
     dt: f64,
     damping: f64,
     kp: f64,
     kd: f64,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let tr = trajectory_arg(period_s, q0, a, b)?;
-    if !(kp.is_finite() && kd.is_finite() && kp >= 0.0 && kd >= 0.0) {
-        return Err(PyValueError::new_err(
-            "kp, kd: must be finite and non-negative",
-        ));
-    }
-    if !(damping.is_finite() && damping >= 0.0) {
-        return Err(PyValueError::new_err(
-            "damping: must be finite and non-negative",
-        ));
-    }
+    let tr = trajectory(period_s, q0, a, b)?;
+    let gains = TrackingGains {
+        kp: NonNegative::new("kp", kp)?.0,
+        kd: NonNegative::new("kd", kd)?.0,
+    };
+    let damping = NonNegative::new("damping", damping)?.0;
     let (pm, nm) = (plant.model(), nominal.model());
+    // a plant or tracking failure mid-run is not bad input
     let log = py
-        .detach(|| id::run_on_plant(pm, nm, &tr, duration, dt, damping, TrackingGains { kp, kd }))
-        .map_err(core_err)?;
+        .detach(|| id::run_on_plant(pm, nm, &tr, duration, dt, damping, gains))
+        .map_err(run_err)?;
     log_dict(py, &log)
 }
 
@@ -483,9 +445,10 @@ fn identify_run_adaptive<'py>(
     phi_every: usize,
 ) -> PyResult<Bound<'py, PyDict>> {
     let s = Scenario::from_json(scenario_json).map_err(core_err)?;
+    // the adaptive controller (or the plant) that cannot continue is a ControllerError
     let out = py
         .detach(|| id::run_adaptive(&s, urdf, duration, phi_every))
-        .map_err(core_err)?;
+        .map_err(run_err)?;
     let d = log_dict(py, &out.joints)?;
     let w = out.phi_true.len();
     let rows = out.phi_t.len();

@@ -1,6 +1,6 @@
 //! `uvs._core` bindings of `uvs_core::leite` and `uvs_core::camera` (Leite–Lizarralde §1.2–1.4).
 
-use crate::convert::{core_err, scalar, to_py_matrix, to_py_vector, vector};
+use crate::convert::{arg, core_err, to_py_matrix, to_py_vector, Real, Vector};
 use numpy::{PyArray1, PyArray2};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
@@ -21,50 +21,36 @@ pub fn optical_axis(value: &str) -> PyResult<OpticalAxis> {
 #[pyfunction]
 fn leite_a_perp<'py>(
     py: Python<'py>,
-    l: &Bound<'py, PyAny>,
-    beta: &Bound<'py, PyAny>,
-    f_alpha: &Bound<'py, PyAny>,
-    phi: &Bound<'py, PyAny>,
+    #[pyo3(from_py_with = arg::l)] l: Vector<3>,
+    #[pyo3(from_py_with = arg::beta)] beta: Real,
+    #[pyo3(from_py_with = arg::f_alpha)] f_alpha: Real,
+    #[pyo3(from_py_with = arg::phi)] phi: Real,
 ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-    let l = vector::<3>("l", l)?;
-    let v = leite::a_perp(
-        &l,
-        scalar("beta", beta)?,
-        scalar("f_alpha", f_alpha)?,
-        scalar("phi", phi)?,
-    )
-    .map_err(core_err)?;
+    let l = l.0;
+    let v = leite::a_perp(&l, beta.0, f_alpha.0, phi.0).map_err(core_err)?;
     Ok(to_py_vector(py, &v))
 }
 
 #[pyfunction]
 fn leite_a_z<'py>(
     py: Python<'py>,
-    l: &Bound<'py, PyAny>,
-    beta: &Bound<'py, PyAny>,
+    #[pyo3(from_py_with = arg::l)] l: Vector<3>,
+    #[pyo3(from_py_with = arg::beta)] beta: Real,
 ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-    let l = vector::<3>("l", l)?;
-    Ok(to_py_vector(
-        py,
-        &leite::a_z(&l, scalar("beta", beta)?).map_err(core_err)?,
-    ))
+    let l = l.0;
+    Ok(to_py_vector(py, &leite::a_z(&l, beta.0).map_err(core_err)?))
 }
 
 #[pyfunction]
 #[pyo3(signature = (theta, a_perp, optical_axis="+z"))]
 fn leite_j_perp<'py>(
     py: Python<'py>,
-    theta: &Bound<'py, PyAny>,
-    a_perp: &Bound<'py, PyAny>,
+    #[pyo3(from_py_with = arg::theta)] theta: Vector<4>,
+    #[pyo3(from_py_with = arg::a_perp)] a_perp: Vector<6>,
     optical_axis: &str,
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
     let axis = self::optical_axis(optical_axis)?;
-    let m = leite::j_perp(
-        &vector::<4>("theta", theta)?,
-        &vector::<6>("a_perp", a_perp)?,
-        axis,
-    )
-    .map_err(core_err)?;
+    let m = leite::j_perp(&theta.0, &a_perp.0, axis).map_err(core_err)?;
     Ok(to_py_matrix(py, &m))
 }
 
@@ -72,17 +58,12 @@ fn leite_j_perp<'py>(
 #[pyo3(signature = (theta, a_z, optical_axis="+z"))]
 fn leite_j_z<'py>(
     py: Python<'py>,
-    theta: &Bound<'py, PyAny>,
-    a_z: &Bound<'py, PyAny>,
+    #[pyo3(from_py_with = arg::theta)] theta: Vector<4>,
+    #[pyo3(from_py_with = arg::a_z)] a_z: Vector<3>,
     optical_axis: &str,
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
     let axis = self::optical_axis(optical_axis)?;
-    let m = leite::j_z(
-        &vector::<4>("theta", theta)?,
-        &vector::<3>("a_z", a_z)?,
-        axis,
-    )
-    .map_err(core_err)?;
+    let m = leite::j_z(&theta.0, &a_z.0, axis).map_err(core_err)?;
     Ok(to_py_matrix(py, &m))
 }
 
@@ -90,13 +71,12 @@ fn leite_j_z<'py>(
 #[pyo3(signature = (theta, u, optical_axis="+z"))]
 fn leite_y_perp<'py>(
     py: Python<'py>,
-    theta: &Bound<'py, PyAny>,
-    u: &Bound<'py, PyAny>,
+    #[pyo3(from_py_with = arg::theta)] theta: Vector<4>,
+    #[pyo3(from_py_with = arg::u)] u: Vector<4>,
     optical_axis: &str,
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
     let axis = self::optical_axis(optical_axis)?;
-    let m = leite::y_perp(&vector::<4>("theta", theta)?, &vector::<4>("u", u)?, axis)
-        .map_err(core_err)?;
+    let m = leite::y_perp(&theta.0, &u.0, axis).map_err(core_err)?;
     Ok(to_py_matrix(py, &m))
 }
 
@@ -104,13 +84,12 @@ fn leite_y_perp<'py>(
 #[pyo3(signature = (theta, u, optical_axis="+z"))]
 fn leite_y_z<'py>(
     py: Python<'py>,
-    theta: &Bound<'py, PyAny>,
-    u: &Bound<'py, PyAny>,
+    #[pyo3(from_py_with = arg::theta)] theta: Vector<4>,
+    #[pyo3(from_py_with = arg::u)] u: Vector<4>,
     optical_axis: &str,
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
     let axis = self::optical_axis(optical_axis)?;
-    let m =
-        leite::y_z(&vector::<4>("theta", theta)?, &vector::<4>("u", u)?, axis).map_err(core_err)?;
+    let m = leite::y_z(&theta.0, &u.0, axis).map_err(core_err)?;
     Ok(to_py_matrix(py, &m))
 }
 
@@ -118,15 +97,15 @@ fn leite_y_z<'py>(
 #[pyo3(signature = (theta, p_v, u, optical_axis="+z"))]
 fn leite_y_bar_perp<'py>(
     py: Python<'py>,
-    theta: &Bound<'py, PyAny>,
-    p_v: &Bound<'py, PyAny>,
-    u: &Bound<'py, PyAny>,
+    #[pyo3(from_py_with = arg::theta)] theta: Vector<4>,
+    #[pyo3(from_py_with = arg::p_v)] p_v: Vector<3>,
+    #[pyo3(from_py_with = arg::u)] u: Vector<4>,
     optical_axis: &str,
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
     let axis = self::optical_axis(optical_axis)?;
-    let th = vector::<4>("theta", theta)?;
-    let pv = vector::<3>("p_v", p_v)?;
-    let u = vector::<4>("u", u)?;
+    let th = theta.0;
+    let pv = p_v.0;
+    let u = u.0;
     Ok(to_py_matrix(
         py,
         &leite::y_bar_perp(&th, &pv, &u, axis).map_err(core_err)?,
@@ -137,17 +116,17 @@ fn leite_y_bar_perp<'py>(
 #[pyo3(signature = (theta, p_v, u, o_c, optical_axis="+z"))]
 fn leite_y_bar_z<'py>(
     py: Python<'py>,
-    theta: &Bound<'py, PyAny>,
-    p_v: &Bound<'py, PyAny>,
-    u: &Bound<'py, PyAny>,
-    o_c: &Bound<'py, PyAny>,
+    #[pyo3(from_py_with = arg::theta)] theta: Vector<4>,
+    #[pyo3(from_py_with = arg::p_v)] p_v: Vector<3>,
+    #[pyo3(from_py_with = arg::u)] u: Vector<4>,
+    #[pyo3(from_py_with = arg::o_c)] o_c: Vector<2>,
     optical_axis: &str,
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
     let axis = self::optical_axis(optical_axis)?;
-    let th = vector::<4>("theta", theta)?;
-    let pv = vector::<3>("p_v", p_v)?;
-    let u = vector::<4>("u", u)?;
-    let oc = vector::<2>("o_c", o_c)?;
+    let th = theta.0;
+    let pv = p_v.0;
+    let u = u.0;
+    let oc = o_c.0;
     Ok(to_py_matrix(
         py,
         &leite::y_bar_z(&th, &pv, &u, &oc, axis).map_err(core_err)?,
@@ -158,29 +137,25 @@ fn leite_y_bar_z<'py>(
 #[pyo3(signature = (theta, p_v, a_perp, a_z, o_c, optical_axis="+z"))]
 fn leite_image_jacobian<'py>(
     py: Python<'py>,
-    theta: &Bound<'py, PyAny>,
-    p_v: &Bound<'py, PyAny>,
-    a_perp: &Bound<'py, PyAny>,
-    a_z: &Bound<'py, PyAny>,
-    o_c: &Bound<'py, PyAny>,
+    #[pyo3(from_py_with = arg::theta)] theta: Vector<4>,
+    #[pyo3(from_py_with = arg::p_v)] p_v: Vector<3>,
+    #[pyo3(from_py_with = arg::a_perp)] a_perp: Vector<6>,
+    #[pyo3(from_py_with = arg::a_z)] a_z: Vector<3>,
+    #[pyo3(from_py_with = arg::o_c)] o_c: Vector<2>,
     optical_axis: &str,
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
     let axis = self::optical_axis(optical_axis)?;
-    let m = leite::image_jacobian(
-        &vector::<4>("theta", theta)?,
-        &vector::<3>("p_v", p_v)?,
-        &vector::<6>("a_perp", a_perp)?,
-        &vector::<3>("a_z", a_z)?,
-        &vector::<2>("o_c", o_c)?,
-        axis,
-    )
-    .map_err(core_err)?;
+    let m = leite::image_jacobian(&theta.0, &p_v.0, &a_perp.0, &a_z.0, &o_c.0, axis)
+        .map_err(core_err)?;
     Ok(to_py_matrix(py, &m))
 }
 
 #[pyfunction]
-fn leite_depth_to_area_beta(f_alpha: &Bound<'_, PyAny>, side: &Bound<'_, PyAny>) -> PyResult<f64> {
-    camera::depth_to_area_beta(scalar("f_alpha", f_alpha)?, scalar("side", side)?).map_err(core_err)
+fn leite_depth_to_area_beta(
+    #[pyo3(from_py_with = arg::f_alpha)] f_alpha: Real,
+    #[pyo3(from_py_with = arg::side)] side: Real,
+) -> PyResult<f64> {
+    camera::depth_to_area_beta(f_alpha.0, side.0).map_err(core_err)
 }
 
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {

@@ -6,12 +6,13 @@
 use pyo3::prelude::*;
 
 mod batch;
-mod convert;
+pub(crate) mod convert;
 mod dynamics;
 mod gen3;
 mod identify;
 mod leite;
 mod sim;
+mod testing;
 mod wang_liu;
 
 /// The native extension module `uvs._core`.
@@ -25,5 +26,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     batch::register(m)?;
     dynamics::register(m)?;
     wang_liu::register(m)?;
+    testing::register(m)?;
     Ok(())
 }

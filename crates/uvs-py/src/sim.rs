@@ -5,9 +5,11 @@
 //! a law that cannot produce a torque from valid arguments raises `ControllerError` (a
 //! `RuntimeError`).
 
-use crate::convert::{core_err, fixed_vector, to_py_dmatrix};
+use crate::convert::{
+    arg, arg_error, core_err, to_py_dmatrix, ArgError, Convert, Corners, FloatVec, Frame, Vector,
+};
 use nalgebra::Vector2;
-use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray2};
+use numpy::{PyArray1, PyArrayMethods};
 use pyo3::create_exception;
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
@@ -80,16 +82,27 @@ impl PyScenario {
     }
 }
 
-fn scenario_arg(obj: &Bound<'_, PyAny>) -> PyResult<Scenario> {
-    if let Ok(s) = obj.cast::<PyScenario>() {
-        return Ok(s.get().inner.clone());
+/// A scenario argument: a `Scenario`, or its JSON text (parsed here; its errors name the
+/// scenario's field).
+pub struct ScenarioArg(pub Scenario);
+
+impl<'py> Convert<'py> for ScenarioArg {
+    fn convert(obj: &Bound<'py, PyAny>) -> Result<Self, ArgError> {
+        if let Ok(s) = obj.cast::<PyScenario>() {
+            return Ok(ScenarioArg(s.get().inner.clone()));
+        }
+        if let Ok(text) = obj.extract::<&str>() {
+            return Ok(ScenarioArg(Scenario::from_json(text).map_err(core_err)?));
+        }
+        Err(ArgError::Msg(
+            "expected a uvs._core.Scenario or its JSON text".into(),
+        ))
     }
-    if let Ok(text) = obj.extract::<&str>() {
-        return Scenario::from_json(text).map_err(core_err);
-    }
-    Err(PyValueError::new_err(
-        "scenario: expected a uvs._core.Scenario or its JSON text",
-    ))
+}
+
+pub(crate) fn scenario_arg(obj: &Bound<'_, PyAny>) -> PyResult<Scenario> {
+    use crate::convert::FromArg;
+    ScenarioArg::from_arg("scenario", obj).map(|s| s.0)
 }
 
 /// Validates a scenario (JSON) and returns it with every default filled in, as JSON.
@@ -126,54 +139,6 @@ pub struct SimController {
     success: SuccessConfig,
 }
 
-fn corners_arg(name: &str, item: &Bound<'_, PyAny>) -> PyResult<[Vector2<f64>; 4]> {
-    let bad = || PyValueError::new_err(format!("{name}: expected corners of shape (4, 2)"));
-    let mut corners = [Vector2::zeros(); 4];
-    if let Ok(arr) = item.extract::<PyReadonlyArray2<'_, f64>>() {
-        let v = arr.as_array();
-        if v.shape() != [4, 2] {
-            return Err(bad());
-        }
-        for (i, c) in corners.iter_mut().enumerate() {
-            *c = Vector2::new(v[[i, 0]], v[[i, 1]]);
-        }
-    } else {
-        let m = crate::convert::matrix::<4, 2>(name, item)?;
-        for (i, c) in corners.iter_mut().enumerate() {
-            *c = Vector2::new(m[(i, 0)], m[(i, 1)]);
-        }
-    }
-    if corners.iter().any(|c| !c.x.is_finite() || !c.y.is_finite()) {
-        return Err(PyValueError::new_err(format!(
-            "{name}: corners contain a non-finite value"
-        )));
-    }
-    Ok(corners)
-}
-
-fn frame_arg(frame: &Bound<'_, PyAny>) -> PyResult<Option<(f64, [Vector2<f64>; 4])>> {
-    if frame.is_none() {
-        return Ok(None);
-    }
-    let bad =
-        || PyValueError::new_err("frame: expected None or (t_capture, corners of shape (4, 2))");
-    let tup = frame.cast::<PyTuple>().map_err(|_| bad())?;
-    if tup.len() != 2 {
-        return Err(bad());
-    }
-    let ts: f64 = tup.get_item(0)?.extract().map_err(|_| bad())?;
-    if !ts.is_finite() {
-        return Err(PyValueError::new_err("frame: t_capture is not finite"));
-    }
-    let corners = corners_arg("frame", &tup.get_item(1)?)?;
-    if uvs_core::sim::camera::quad_centroid(&corners).is_none() {
-        return Err(PyValueError::new_err(
-            "frame: degenerate marker corners (no two diagonals cross)",
-        ));
-    }
-    Ok(Some((ts, corners)))
-}
-
 fn telemetry_dict<'py>(
     py: Python<'py>,
     sc: &mut ScenarioController,
@@ -204,8 +169,11 @@ fn telemetry_dict<'py>(
 impl SimController {
     /// `scenario`: a `Scenario` (or its JSON text); `urdf`: the text of its URDF.
     #[new]
-    fn new(scenario: &Bound<'_, PyAny>, urdf: &str) -> PyResult<Self> {
-        let s = scenario_arg(scenario)?;
+    fn new(
+        #[pyo3(from_py_with = arg::scenario)] scenario: ScenarioArg,
+        urdf: &str,
+    ) -> PyResult<Self> {
+        let s = scenario.0;
         let inner = ScenarioController::new(&s, urdf).map_err(core_err)?;
         Ok(SimController {
             inner,
@@ -220,29 +188,18 @@ impl SimController {
         &mut self,
         py: Python<'py>,
         t: f64,
-        q: &Bound<'py, PyAny>,
-        dq: &Bound<'py, PyAny>,
-        frame: Option<&Bound<'py, PyAny>>,
+        #[pyo3(from_py_with = arg::q)] q: FloatVec,
+        #[pyo3(from_py_with = arg::dq)] dq: FloatVec,
+        #[pyo3(from_py_with = arg::frame)] frame: Option<Frame>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         if !t.is_finite() {
             return Err(PyValueError::new_err("t: not finite"));
         }
         let n = self.inner.dof();
-        let q: [f64; N_MAX] = fixed_vector("q", q, n)?;
-        let dq: [f64; N_MAX] = fixed_vector("dq", dq, n)?;
-        let frame = match frame {
-            Some(f) => frame_arg(f)?,
-            None => None,
-        };
+        let (q, dq) = (q.with_len("q", n)?, dq.with_len("dq", n)?);
         let tau = self
             .inner
-            .step(
-                t,
-                self.dt,
-                &q[..n],
-                &dq[..n],
-                frame.as_ref().map(|(ts, c)| (*ts, c)),
-            )
+            .step(t, self.dt, q, dq, frame.as_ref().map(Frame::get))
             .map_err(|e| ControllerError::new_err(e.to_string()))?;
         Ok(PyArray1::from_slice(py, tau))
     }
@@ -395,49 +352,26 @@ impl SimMetrics {
     fn record(
         &mut self,
         step: usize,
-        corners_px: &Bound<'_, PyAny>,
-        desired: &Bound<'_, PyAny>,
-        tau: &Bound<'_, PyAny>,
+        #[pyo3(from_py_with = arg::corners_px)] corners_px: Corners,
+        #[pyo3(from_py_with = arg::desired)] desired: FloatVec,
+        #[pyo3(from_py_with = arg::tau)] tau: FloatVec,
     ) -> PyResult<(f64, f64)> {
-        let px = corners_arg("corners_px", corners_px)?;
-        let w = self.features.width();
-        let d: [f64; 16] = fixed_vector("desired", desired, w)?;
-        let n = tau.len().unwrap_or(0);
-        let t: [f64; N_MAX] = fixed_vector("tau", tau, n)?;
-        Ok(self.inner.record(step, &px, &d[..w], &t[..n]))
-    }
-
-    /// The measured features of a true image: `[u, v, area]`, the centroid, or the 4 corners.
-    fn features_of<'py>(
-        &self,
-        py: Python<'py>,
-        corners_px: &Bound<'_, PyAny>,
-    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let px = corners_arg("corners_px", corners_px)?;
-        let mut out = Vec::with_capacity(8);
-        MetricsAccumulator::features_of(self.features, &px, &mut out);
-        Ok(PyArray1::from_slice(py, &out))
-    }
-
-    fn frame_captured(&mut self) {
-        self.inner.frame_captured();
-    }
-
-    fn frame_not_visible(&mut self) {
-        self.inner.frame_not_visible();
-    }
-
-    /// Counts an exposed frame the camera dropped.
-    fn frame_dropped(&mut self) {
-        self.inner.frame_dropped();
+        let d = desired.with_len("desired", self.features.width())?;
+        if tau.len() > N_MAX {
+            return Err(arg_error("tau", format!("at most {N_MAX} entries")));
+        }
+        Ok(self.inner.record(step, &corners_px.0, d, tau.as_slice()))
     }
 
     /// Records the true joint state `q`, `dq` (n,) of one period (limits and margins).
-    fn record_joints(&mut self, q: &Bound<'_, PyAny>, dq: &Bound<'_, PyAny>) -> PyResult<()> {
+    fn record_joints(
+        &mut self,
+        #[pyo3(from_py_with = arg::q)] q: FloatVec,
+        #[pyo3(from_py_with = arg::dq)] dq: FloatVec,
+    ) -> PyResult<()> {
         let n = self.inner.dof();
-        let qv: [f64; N_MAX] = fixed_vector("q", q, n)?;
-        let dqv: [f64; N_MAX] = fixed_vector("dq", dq, n)?;
-        self.inner.record_joints(&qv[..n], &dqv[..n]);
+        self.inner
+            .record_joints(q.with_len("q", n)?, dq.with_len("dq", n)?);
         Ok(())
     }
 
@@ -555,19 +489,18 @@ impl PyFaultInjector {
         &mut self,
         py: Python<'py>,
         t: f64,
-        frame: Option<&Bound<'py, PyAny>>,
+        #[pyo3(from_py_with = arg::frame)] frame: Option<Frame>,
     ) -> PyResult<Option<(f64, Bound<'py, numpy::PyArray2<f64>>)>> {
         if !t.is_finite() {
             return Err(PyValueError::new_err("t: not finite"));
         }
-        let f = match frame {
-            Some(f) => frame_arg(f)?,
-            None => None,
-        };
-        Ok(self.inner.frame(t, f).map(|(tc, c)| {
-            let flat: Vec<f64> = c.iter().flat_map(|p| [p.x, p.y]).collect();
-            (tc, to_py_dmatrix(py, 4, 2, &flat))
-        }))
+        Ok(self
+            .inner
+            .frame(t, frame.map(|f| (f.0, f.1)))
+            .map(|(tc, c)| {
+                let flat: Vec<f64> = c.iter().flat_map(|p| [p.x, p.y]).collect();
+                (tc, to_py_dmatrix(py, 4, 2, &flat))
+            }))
     }
 
     /// The joint sample `(q, dq)` the controller receives at `t` (copies; the inputs are kept).
@@ -575,12 +508,13 @@ impl PyFaultInjector {
         &mut self,
         py: Python<'py>,
         t: f64,
-        q: &Bound<'py, PyAny>,
-        dq: &Bound<'py, PyAny>,
+        #[pyo3(from_py_with = arg::q)] q: FloatVec,
+        #[pyo3(from_py_with = arg::dq)] dq: FloatVec,
     ) -> PyResult<JointPair<'py>> {
         let n = self.n;
-        let mut qv: [f64; N_MAX] = fixed_vector("q", q, n)?;
-        let mut dqv: [f64; N_MAX] = fixed_vector("dq", dq, n)?;
+        let (mut qv, mut dqv) = ([0.0; N_MAX], [0.0; N_MAX]);
+        qv[..n].copy_from_slice(q.with_len("q", n)?);
+        dqv[..n].copy_from_slice(dq.with_len("dq", n)?);
         self.inner.joints(t, &mut qv[..n], &mut dqv[..n]);
         Ok((
             PyArray1::from_slice(py, &qv[..n]),
@@ -643,73 +577,10 @@ fn sim_run<'py>(
     PyTuple::new(py, [logs.into_any(), md.into_any()])
 }
 
-/// The Rust plant of a scenario driven open loop by the torque rows `tau` (steps, n) from the
-/// scenario's `initial_q` at rest: `(q, dq)`, each (steps + 1, n) (row 0 the initial state).
-/// For comparisons of the two plants (joint limits, dynamics).
-#[pyfunction]
-fn sim_plant_rollout<'py>(
-    py: Python<'py>,
-    scenario: &Bound<'py, PyAny>,
-    urdf: &str,
-    tau: PyReadonlyArray2<'py, f64>,
-) -> PyResult<Bound<'py, PyTuple>> {
-    let s = scenario_arg(scenario)?;
-    let model = runner::scenario_model(&s, urdf).map_err(core_err)?;
-    let n = model.dof();
-    let tau = tau.as_array();
-    if tau.ncols() != n {
-        return Err(PyValueError::new_err(format!(
-            "tau: expected shape (steps, {n}), got ({}, {})",
-            tau.nrows(),
-            tau.ncols()
-        )));
-    }
-    if tau.iter().any(|v| !v.is_finite()) {
-        return Err(PyValueError::new_err("tau: contains a non-finite value"));
-    }
-    let q0 = s
-        .robot
-        .initial_q
-        .clone()
-        .ok_or_else(|| PyValueError::new_err("scenario: robot.initial_q is required"))?;
-    let (marker, _) = s.robot.marker_corners_local();
-    let mut plant = uvs_core::sim::plant::Plant::new(
-        model,
-        s.robot.tip(),
-        &marker,
-        s.robot.damping,
-        s.robot.payload_kg,
-        &q0,
-    )
-    .map_err(core_err)?;
-    let steps = tau.nrows();
-    let (mut qs, mut dqs) = (
-        Vec::with_capacity((steps + 1) * n),
-        Vec::with_capacity((steps + 1) * n),
-    );
-    qs.extend_from_slice(plant.q());
-    dqs.extend_from_slice(plant.dq());
-    let mut row = vec![0.0; n];
-    for k in 0..steps {
-        for (r, v) in row.iter_mut().zip(tau.row(k).iter()) {
-            *r = *v;
-        }
-        plant
-            .step(&row, s.dt)
-            .map_err(|e| ControllerError::new_err(format!("step {k}: {e}")))?;
-        qs.extend_from_slice(plant.q());
-        dqs.extend_from_slice(plant.dq());
-    }
-    let q = to_py_dmatrix(py, steps + 1, n, &qs);
-    let dq = to_py_dmatrix(py, steps + 1, n, &dqs);
-    PyTuple::new(py, [q.into_any(), dq.into_any()])
-}
-
 /// The URDF angles of the reduced Gen3 from the seed's `[θ1, θ2, θ4, θ6]` (the one sign map).
 #[pyfunction]
-fn gen3_seed_to_urdf(theta: &Bound<'_, PyAny>) -> PyResult<[f64; 4]> {
-    let t = crate::convert::vector::<4>("theta", theta)?;
-    Ok(uvs_core::gen3::seed_to_urdf(&[t[0], t[1], t[2], t[3]]))
+fn gen3_seed_to_urdf(#[pyo3(from_py_with = arg::theta)] theta: Vector<4>) -> [f64; 4] {
+    uvs_core::gen3::seed_to_urdf(&theta.0.into())
 }
 
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
@@ -723,7 +594,6 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(sim_scenario_to_toml, m)?)?;
     m.add_function(wrap_pyfunction!(sim_laws, m)?)?;
     m.add_function(wrap_pyfunction!(sim_run, m)?)?;
-    m.add_function(wrap_pyfunction!(sim_plant_rollout, m)?)?;
     m.add_function(wrap_pyfunction!(gen3_seed_to_urdf, m)?)?;
     Ok(())
 }

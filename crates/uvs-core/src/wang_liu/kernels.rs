@@ -7,7 +7,7 @@
 use nalgebra::{Matrix2x4, Matrix3x4, SMatrix, Vector2, Vector3, Vector4};
 
 use super::{
-    Dims, ImageVector, JointVector, LMatrix, PointJacobian, QMatrix, RowRegressor,
+    Dims, ImageVector, JointVector, LMatrix, PinvMatrix, PointJacobian, QMatrix, RowRegressor,
     StackedRegressor, Theta, YMatrix, N_MAX, N_THETA, R_MAX,
 };
 use crate::error::{check_finite, check_len, Result, UvsError};
@@ -302,6 +302,55 @@ pub fn regressor_l(
         }
     }
     Ok(l)
+}
+
+/// Eq. (21) at the estimate: `Y` (11×2k) of [`regressor_y`] with `Q̂` from `theta_hat`
+/// ([`combined_matrix_q`]), its projector `Π = Q̂ Q̂⁺` (pseudo-inverse of `pinv`) and `G` from
+/// [`stacked_bracket_regressor`] with velocities `w`. Errors: wrong lengths, a singular `Q̂`.
+#[allow(clippy::too_many_arguments)]
+pub fn regressor_y_at(
+    theta_hat: &Theta,
+    m34: f64,
+    x: &[Vector3<f64>],
+    jac: &[PointJacobian],
+    y: &[Vector2<f64>],
+    w: &[Vector2<f64>],
+    qdot: &JointVector,
+    alpha: f64,
+    dims: Dims,
+    pinv: &super::PinvConfig,
+) -> Result<YMatrix> {
+    let mut q = QMatrix::zeros();
+    combined_matrix_q(theta_hat, m34, y, jac, dims, &mut q)?;
+    let mut p = super::Pinv::new();
+    p.factor(&q, dims, pinv)?;
+    let mut g = StackedRegressor::zeros();
+    stacked_bracket_regressor(x, jac, y, w, qdot, dims, &mut g)?;
+    Ok(regressor_y(&g, &p.projector(&q), alpha, dims))
+}
+
+/// Eq. (22) at the estimate: `L` (n×11) of [`regressor_l`] with `Q̂` from `theta_hat`.
+#[allow(clippy::too_many_arguments)]
+pub fn regressor_l_at(
+    theta_hat: &Theta,
+    m34: f64,
+    x: &[Vector3<f64>],
+    jac: &[PointJacobian],
+    y: &[Vector2<f64>],
+    s_y: &[Vector2<f64>],
+    alpha: f64,
+    dims: Dims,
+) -> Result<LMatrix> {
+    let mut q = QMatrix::zeros();
+    combined_matrix_q(theta_hat, m34, y, jac, dims, &mut q)?;
+    regressor_l(&q, alpha, x, s_y, dims)
+}
+
+/// Eqs. (15)–(16): the (damped) pseudo-inverse `q⁺` (n×2k block) of `q` (2k×n block).
+pub fn pseudo_inverse(q: &QMatrix, dims: Dims, cfg: &super::PinvConfig) -> Result<PinvMatrix> {
+    let mut p = super::Pinv::new();
+    p.factor(q, dims, cfg)?;
+    Ok(p.matrix(q))
 }
 
 /// Wang & Liu eq. (32): `θ̂̇ = −Γ⁻¹ { Y h + Lᵀ s_q + Σ_j W_jᵀ B1 e_j + B2 ‖s_q‖² ∂U/∂θ̂ }` with
