@@ -9,7 +9,8 @@ import pybullet as p
 import pytest
 
 import uvs
-from uvs import _core, scenarios
+from uvs import scenarios
+from uvs._core import testing
 from uvs.lab import LabRun
 from uvs.robots import lab_urdf
 from uvs.sim import World
@@ -54,7 +55,7 @@ def test_the_same_torques_into_a_limit_give_the_same_motion_on_both_plants(torqu
     taus, q_pb, dq_pb, (lo, hi, vmax) = _push(sc, j6, torque, 2000)
     assert (lo, hi) == (-2.23, 2.23) and vmax > 1.0
     limit, sign = (hi, 1.0) if torque > 0 else (lo, -1.0)
-    q_rs, dq_rs = _core.sim_plant_rollout(scenarios.native(sc), scenarios.urdf_text(sc), taus)
+    q_rs, dq_rs = testing.sim_plant_rollout(scenarios.native(sc), scenarios.urdf_text(sc), taus)
     # PyBullet: the joint reaches its stop fast (no velocity clamp), crosses it by dt·dq in one
     # step, then rests on it
     assert np.abs(dq_pb[:, j6]).max() > 4 * vmax

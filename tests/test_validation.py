@@ -86,6 +86,31 @@ def test_argument_errors_name_the_argument():
     assert is_physically_consistent(p)
 
 
+def test_the_argument_convention_of_the_bindings():
+    """Arguments convert through `crate::convert` (`#[pyo3(from_py_with = arg::NAME)]`): every
+    conversion error is a ValueError whose message starts with the argument's name. PyO3 itself
+    names the argument only in a TypeError ("argument 'k': ..."), and passes a ValueError raised
+    by a plain `FromPyObject` argument on without the name, which is why the names are explicit."""
+    from uvs._core import testing
+
+    np.testing.assert_array_equal(testing.echo_vector([1.0, 2]), [1.0, 2.0])
+    np.testing.assert_array_equal(testing.echo_vector(np.arange(20.0)), np.arange(20.0))
+    for bad, what in [
+        ([0.0, np.nan], "non-finite"),
+        ("abc", "real numbers"),
+        (np.zeros((2, 2)), "1-D"),
+        ([1.0, "x"], "real numbers"),
+    ]:
+        with pytest.raises(ValueError, match=rf"^q: .*{what}"):
+            testing.echo_vector(bad)
+    with pytest.raises(ValueError) as err:
+        testing.echo_vector_unnamed([np.nan])
+    assert str(err.value) == "contains a non-finite value"
+    # a parameter PyO3 converts (an int here) keeps PyO3's TypeError naming the argument
+    with pytest.raises(TypeError, match="argument 'k'"):
+        uvs.wang_liu.ImageVelocityEstimator("two")
+
+
 def test_non_finite_results_from_finite_inputs_are_errors():
     r = gen3_robot(reduced=True)
     q, z = np.zeros(4), np.zeros(4)

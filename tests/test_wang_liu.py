@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+import uvs
 from uvs import wang_liu as wl
 
 # ---------------------------------------------------------------- independent reference
@@ -328,6 +329,16 @@ def test_controller_class_matches_the_kernels():
     np.testing.assert_allclose(ctl.theta_hat, theta_hat + 1e-3 * rate, rtol=1e-12)
     with pytest.raises(ValueError, match="^qdot:"):
         ctl.step(xs, jacs, ys, ydot, qdot[:2], y_d, yd_dot, 1e-3)
+    with pytest.raises(ValueError, match="^dt:"):
+        ctl.step(xs, jacs, ys, ydot, qdot, y_d, yd_dot, 0.0)
+    # valid arguments the law cannot continue from (a point the estimate puts behind the
+    # camera) are not bad input: ControllerError, a RuntimeError
+    th = ctl.theta_hat
+    behind = xs.copy()
+    behind[0] = -1e3 * th[8:11] / np.dot(th[8:11], th[8:11])
+    with pytest.raises(uvs.ControllerError) as err:
+        ctl.step(behind, jacs, ys, ydot, qdot, y_d, yd_dot, 1e-3)
+    assert isinstance(err.value, RuntimeError) and not isinstance(err.value, ValueError)
     with pytest.raises(ValueError, match="^law:"):
         wl.WangLiuKinematics(
             k, n, m34, theta_hat, 1.5, 3.0, 0.0, 0.7, 1e3, 1e-3, 0.0, 1.0, 1.0, 2.0, 1.0, law="x"

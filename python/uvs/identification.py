@@ -425,7 +425,7 @@ def run_adaptive(scenario="leite-translation", duration: float | None = None, ph
 
     sc = scenarios.load(scenario)
     return _core.identify_run_adaptive(
-        json.dumps(sc, allow_nan=False), scenarios.urdf_text(sc), duration, int(phi_every)
+        scenarios.native(sc), scenarios.urdf_text(sc), duration, int(phi_every)
     )
 
 

@@ -51,6 +51,12 @@ fn gen3_expand<'py>(
     Ok(PyArray1::from_slice(py, &gen3::expand(&th)))
 }
 
+/// The URDF angles of the reduced Gen3 from the seed's `[θ1, θ2, θ4, θ6]` (the one sign map).
+#[pyfunction]
+fn gen3_seed_to_urdf(#[pyo3(from_py_with = arg::theta)] theta: Vector<4>) -> [f64; 4] {
+    uvs_core::gen3::seed_to_urdf(&theta.0.into())
+}
+
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("GEN3_FIXED_JOINTS", gen3::FIXED_JOINTS.to_vec())?;
     let l = Links::SEED;
@@ -59,5 +65,6 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(gen3_fk, m)?)?;
     m.add_function(wrap_pyfunction!(gen3_jacobian, m)?)?;
     m.add_function(wrap_pyfunction!(gen3_expand, m)?)?;
+    m.add_function(wrap_pyfunction!(gen3_seed_to_urdf, m)?)?;
     Ok(())
 }

@@ -9,13 +9,13 @@ use uvs_core::identify::{
     self as id, BaseParameters, ExcitationBounds, ExcitationOptions, FourierTrajectory, Friction,
     IdentifyOptions, JointLog, TrackingGains, Weighting,
 };
-use uvs_core::sim::scenario::Scenario;
 
 use crate::convert::{
     arg, arg_error, core_err, run_err, to_py_dmatrix, ArgError, Convert, FloatVec, NonNegative,
     Positive, Table,
 };
 use crate::dynamics::RobotModel;
+use crate::sim::ScenarioArg;
 
 /// A joint log of a robot with `n` joints: `t` (rows,), `q`, `dq`, `tau` (rows, n).
 fn joint_log(n: usize, t: FloatVec, q: Table, dq: Table, tau: Table) -> PyResult<JointLog> {
@@ -432,19 +432,19 @@ fn identify_run_excitation<'py>(
     log_dict(py, &log)
 }
 
-/// Runs a scenario (JSON) on the Rust plant logging {t, q, dq, tau} every period and the
+/// Runs a scenario on the Rust plant logging {t, q, dq, tau} every period and the
 /// adaptive controller's φ̂ every `phi_every` periods ({phi_t, phi_hat}), with the plant's
 /// true parameters `phi_true`.
 #[pyfunction]
-#[pyo3(signature = (scenario_json, urdf, duration=None, phi_every=100))]
+#[pyo3(signature = (scenario, urdf, duration=None, phi_every=100))]
 fn identify_run_adaptive<'py>(
     py: Python<'py>,
-    scenario_json: &str,
+    #[pyo3(from_py_with = arg::scenario)] scenario: ScenarioArg,
     urdf: &str,
     duration: Option<f64>,
     phi_every: usize,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let s = Scenario::from_json(scenario_json).map_err(core_err)?;
+    let s = scenario.0;
     // the adaptive controller (or the plant) that cannot continue is a ControllerError
     let out = py
         .detach(|| id::run_adaptive(&s, urdf, duration, phi_every))

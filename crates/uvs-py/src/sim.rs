@@ -6,7 +6,7 @@
 //! `RuntimeError`).
 
 use crate::convert::{
-    arg, arg_error, core_err, to_py_dmatrix, ArgError, Convert, Corners, FloatVec, Frame, Vector,
+    arg, arg_error, core_err, to_py_dmatrix, ArgError, Convert, Corners, FloatVec, Frame,
 };
 use nalgebra::Vector2;
 use numpy::{PyArray1, PyArrayMethods};
@@ -103,22 +103,6 @@ impl<'py> Convert<'py> for ScenarioArg {
 pub(crate) fn scenario_arg(obj: &Bound<'_, PyAny>) -> PyResult<Scenario> {
     use crate::convert::FromArg;
     ScenarioArg::from_arg("scenario", obj).map(|s| s.0)
-}
-
-/// Validates a scenario (JSON) and returns it with every default filled in, as JSON.
-#[pyfunction]
-fn sim_scenario_normalize(json: &str) -> PyResult<String> {
-    Scenario::from_json(json)
-        .and_then(|s| s.to_json())
-        .map_err(core_err)
-}
-
-/// A scenario (JSON) as a TOML document with every default filled in.
-#[pyfunction]
-fn sim_scenario_to_toml(json: &str) -> PyResult<String> {
-    Scenario::from_json(json)
-        .and_then(|s| s.to_toml())
-        .map_err(core_err)
 }
 
 /// The registered control laws: [(kind, summary)].
@@ -577,12 +561,6 @@ fn sim_run<'py>(
     PyTuple::new(py, [logs.into_any(), md.into_any()])
 }
 
-/// The URDF angles of the reduced Gen3 from the seed's `[θ1, θ2, θ4, θ6]` (the one sign map).
-#[pyfunction]
-fn gen3_seed_to_urdf(#[pyo3(from_py_with = arg::theta)] theta: Vector<4>) -> [f64; 4] {
-    uvs_core::gen3::seed_to_urdf(&theta.0.into())
-}
-
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("ControllerError", m.py().get_type::<ControllerError>())?;
     m.add_class::<PyScenario>()?;
@@ -590,10 +568,7 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<SimMetrics>()?;
     m.add_class::<PyFrameClock>()?;
     m.add_class::<PyFaultInjector>()?;
-    m.add_function(wrap_pyfunction!(sim_scenario_normalize, m)?)?;
-    m.add_function(wrap_pyfunction!(sim_scenario_to_toml, m)?)?;
     m.add_function(wrap_pyfunction!(sim_laws, m)?)?;
     m.add_function(wrap_pyfunction!(sim_run, m)?)?;
-    m.add_function(wrap_pyfunction!(gen3_seed_to_urdf, m)?)?;
     Ok(())
 }

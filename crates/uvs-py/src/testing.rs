@@ -25,16 +25,16 @@ fn sim_plant_rollout<'py>(
         .map_err(core_err)?
         .dof();
     let tau = tau.with_cols("tau", n)?;
-    let (qs, dqs) = py
+    let out = py
         .detach(|| uvs_core::sim::plant::rollout(&s, urdf, &tau.data))
-        .map_err(|e| match e {
-            // a step of the plant that fails (the arguments were valid)
-            uvs_core::UvsError::Model(m) if m.starts_with("step ") => ControllerError::new_err(m),
-            e => core_err(e),
-        })?;
+        .map_err(core_err)?;
+    if let Some((k, e)) = out.failed {
+        // a plant step that fails from valid arguments
+        return Err(ControllerError::new_err(format!("step {k}: {e}")));
+    }
     let rows = tau.rows + 1;
-    let q = to_py_dmatrix(py, rows, n, &qs);
-    let dq = to_py_dmatrix(py, rows, n, &dqs);
+    let q = to_py_dmatrix(py, rows, n, &out.q);
+    let dq = to_py_dmatrix(py, rows, n, &out.dq);
     PyTuple::new(py, [q.into_any(), dq.into_any()])
 }
 

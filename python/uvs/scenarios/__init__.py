@@ -193,7 +193,7 @@ def validate(
     except (TypeError, ValueError) as exc:
         raise ValueError(f"scenario: not serialisable: {exc}") from exc
     try:
-        return json.loads(_core.sim_scenario_normalize(text))
+        return json.loads(_core.Scenario.from_json(text).to_json())
     except ValueError as exc:
         raise _explain(exc, scenario, _source, _text, _overrides) from None
 
@@ -262,7 +262,7 @@ def urdf_text(scenario: Mapping) -> str:
 
 def to_toml(scenario: Mapping) -> str:
     """The scenario as a complete TOML document (defaults included)."""
-    return _core.sim_scenario_to_toml(json.dumps(scenario, allow_nan=False))
+    return _core.Scenario.from_json(json.dumps(scenario, allow_nan=False)).to_toml()
 
 
 def laws() -> list[tuple[str, str]]:

@@ -262,6 +262,60 @@ pub fn with_point_mass(model: Model, link: usize, m: f64) -> Result<Model> {
     model.with_parameters(&params)
 }
 
+/// The joint trajectory of [`rollout`]: positions and velocities, each row-major
+/// `(rows, n)`, row 0 the initial state; `failed` the step (and its error) that stopped it.
+#[derive(Debug, Clone)]
+pub struct Rollout {
+    pub n: usize,
+    pub q: Vec<f64>,
+    pub dq: Vec<f64>,
+    pub failed: Option<(usize, UvsError)>,
+}
+
+/// The plant of `scenario` (its URDF text `urdf`) driven open loop by the torque rows `tau`
+/// (row-major, `steps × n`) from the scenario's `initial_q` at rest. For comparisons of the two
+/// plants (joint limits, dynamics). Errors: the plant cannot be built, or `tau` is not finite
+/// or not a whole number of rows; a step that fails ends the rollout (`Rollout::failed`).
+pub fn rollout(scenario: &super::scenario::Scenario, urdf: &str, tau: &[f64]) -> Result<Rollout> {
+    let s = scenario;
+    let model = super::runner::scenario_model(s, urdf)?;
+    let n = model.dof();
+    let steps = tau.len() / n.max(1);
+    check_len("tau", steps * n, tau.len())?;
+    check_finite("tau", tau)?;
+    let q0 = s
+        .robot
+        .initial_q
+        .clone()
+        .ok_or_else(|| UvsError::Model("scenario: robot.initial_q is required".into()))?;
+    let (marker, _) = s.robot.marker_corners_local();
+    let mut plant = Plant::new(
+        model,
+        s.robot.tip(),
+        &marker,
+        s.robot.damping,
+        s.robot.payload_kg,
+        &q0,
+    )?;
+    let mut out = Rollout {
+        n,
+        q: Vec::with_capacity((steps + 1) * n),
+        dq: Vec::with_capacity((steps + 1) * n),
+        failed: None,
+    };
+    out.q.extend_from_slice(plant.q());
+    out.dq.extend_from_slice(plant.dq());
+    for k in 0..steps {
+        if let Err(e) = plant.step(&tau[k * n..(k + 1) * n], s.dt) {
+            out.failed = Some((k, e));
+            break;
+        }
+        out.q.extend_from_slice(plant.q());
+        out.dq.extend_from_slice(plant.dq());
+    }
+    Ok(out)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -336,55 +390,4 @@ mod tests {
         }
         assert!(p.q()[0] > 2.0 * std::f64::consts::PI, "{}", p.q()[0]);
     }
-}
-
-/// The plant of `scenario` (its URDF text `urdf`) driven open loop by the torque rows `tau`
-/// (row-major, `steps × n`) from the scenario's `initial_q` at rest: the joint positions and
-/// velocities, each row-major `(steps + 1) × n` (row 0 the initial state). For comparisons of
-/// the two plants (joint limits, dynamics). A step that fails is reported with its index.
-pub fn rollout(
-    scenario: &super::scenario::Scenario,
-    urdf: &str,
-    tau: &[f64],
-) -> Result<(Vec<f64>, Vec<f64>)> {
-    let s = scenario;
-    let model = super::runner::scenario_model(s, urdf)?;
-    let n = model.dof();
-    if tau.len() % n.max(1) != 0 {
-        return Err(UvsError::Shape {
-            arg: "tau",
-            expected: n * (tau.len() / n.max(1)),
-            got: tau.len(),
-        });
-    }
-    check_finite("tau", tau)?;
-    let q0 = s
-        .robot
-        .initial_q
-        .clone()
-        .ok_or_else(|| UvsError::Model("scenario: robot.initial_q is required".into()))?;
-    let (marker, _) = s.robot.marker_corners_local();
-    let mut plant = Plant::new(
-        model,
-        s.robot.tip(),
-        &marker,
-        s.robot.damping,
-        s.robot.payload_kg,
-        &q0,
-    )?;
-    let steps = tau.len() / n.max(1);
-    let (mut qs, mut dqs) = (
-        Vec::with_capacity((steps + 1) * n),
-        Vec::with_capacity((steps + 1) * n),
-    );
-    qs.extend_from_slice(plant.q());
-    dqs.extend_from_slice(plant.dq());
-    for k in 0..steps {
-        plant
-            .step(&tau[k * n..(k + 1) * n], s.dt)
-            .map_err(|e| UvsError::Model(format!("step {k}: {e}")))?;
-        qs.extend_from_slice(plant.q());
-        dqs.extend_from_slice(plant.dq());
-    }
-    Ok((qs, dqs))
 }
