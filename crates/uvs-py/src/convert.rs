@@ -27,8 +27,8 @@
 use nalgebra::{SMatrix, SVector, Vector2};
 use numpy::ndarray::Array2;
 use numpy::{
-    IntoPyArray, PyArray1, PyArray2, PyArrayDyn, PyArrayMethods, PyReadonlyArray1,
-    PyReadonlyArrayDyn, PyUntypedArrayMethods,
+    IntoPyArray, PyArray1, PyArray2, PyArrayDyn, PyArrayMethods, PyReadonlyArrayDyn,
+    PyUntypedArrayMethods,
 };
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
@@ -216,9 +216,10 @@ fn all_finite(values: impl IntoIterator<Item = f64>) -> Result<(), ArgError> {
     }
 }
 
-/// A Python float or int (not a bool): the fast path of the scalars.
+/// A Python float (or a subclass: `numpy.float64`) or int (not a bool): the fast path of the
+/// scalars and of lists of numbers.
 fn py_number(obj: &Bound<'_, PyAny>) -> Option<f64> {
-    if obj.is_exact_instance_of::<PyFloat>() || obj.is_exact_instance_of::<PyInt>() {
+    if obj.is_instance_of::<PyFloat>() || obj.is_exact_instance_of::<PyInt>() {
         obj.extract::<f64>().ok()
     } else {
         None
@@ -445,9 +446,12 @@ impl FloatVec {
 
 impl<'py> Convert<'py> for FloatVec {
     fn convert(obj: &Bound<'py, PyAny>) -> Result<Self, ArgError> {
-        // contiguous float64 arrays: straight from their data
-        if let Ok(arr) = obj.extract::<PyReadonlyArray1<'py, f64>>() {
-            if let Ok(s) = arr.as_slice() {
+        // contiguous float64 arrays: copied straight from their data
+        if let Ok(arr) = obj.cast::<PyArray1<f64>>() {
+            // SAFETY: the data is copied at once, with the GIL held and no Rust borrow of any
+            // array alive in this call (what `PyArray::to_vec` does, without its allocation);
+            // the borrow tracking of `PyReadonlyArray` costs more than the copy.
+            if let Ok(s) = unsafe { arr.as_slice() } {
                 all_finite(s.iter().copied())?;
                 return Ok(FloatVec::from_slice(s));
             }
