@@ -390,4 +390,25 @@ mod tests {
         }
         assert!(p.q()[0] > 2.0 * std::f64::consts::PI, "{}", p.q()[0]);
     }
+
+    #[test]
+    fn rollout_starts_at_rest_and_follows_the_torques() {
+        let toml = include_str!("../../../../python/uvs/scenarios/leite-translation.toml");
+        let s = crate::sim::scenario::Scenario::from_toml(toml).unwrap();
+        let n = super::super::runner::scenario_model(&s, GEN3).unwrap().dof();
+        let tau = vec![0.5; 3 * n];
+        let r = rollout(&s, GEN3, &tau).unwrap();
+        assert!(r.failed.is_none());
+        assert_eq!((r.n, r.q.len(), r.dq.len()), (n, 4 * n, 4 * n));
+        assert!(r.dq[..n].iter().all(|v| *v == 0.0));
+        assert!(r.dq[3 * n..].iter().any(|v| *v != 0.0));
+        // a torque table that is not whole rows, or not finite, is refused
+        assert!(matches!(
+            rollout(&s, GEN3, &tau[..n + 1]),
+            Err(UvsError::Shape { arg: "tau", .. })
+        ));
+        let mut bad = tau.clone();
+        bad[1] = f64::NAN;
+        assert!(rollout(&s, GEN3, &bad).is_err());
+    }
 }
