@@ -55,7 +55,9 @@ epsilon, phi, qddot_r_tau=0.005, law="implementable", damping_band=1e-3, singula
 ``qdot_r``, ``qddot_r`` (filtered derivative), ``s_q``, compute ``f_phi = F(q, qdot, qdot_r,
 qddot_r) phi_hat`` and get eq. (34) from ``torque(f_phi)``. Diagnostics: ``theta_hat``,
 ``theta_rate``, ``image_torque``, ``h_hat``, ``depths``, ``projection_errors``, ``image_errors``,
-``potential_state``, ``pinv_state``.
+``potential_state``, ``pinv_state``. Bad arguments raise ``ValueError`` naming the argument; a
+period the law cannot compute from valid arguments (a point the estimate puts behind the camera,
+a singular Q_hat, a diverging estimate) raises ``uvs.ControllerError`` (a ``RuntimeError``).
 """
 
 ImageVelocityEstimator = _core.ImageVelocityEstimator
