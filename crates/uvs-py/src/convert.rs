@@ -17,7 +17,7 @@
 //! argument_extraction_error`), and it does not tell a `FromPyObject` implementation which
 //! argument it converts. So the types implement [`FromArg`] (a conversion that knows the name),
 //! and `arg::g` is `FromArg::from_arg("g", …)`. The types also implement `FromPyObject` (a
-//! `ValueError` without the name) for use inside other conversions.
+//! `ValueError` without the name: `obj.extract::<Vector<3>>()`, containers of them).
 //!
 //! Errors of the core: [`core_err`] (bad input: `ValueError`) for stateless kernels and
 //! construction; [`controller_err`] (`ControllerError`, a `RuntimeError`) for a controller or a
