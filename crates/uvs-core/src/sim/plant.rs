@@ -395,7 +395,9 @@ mod tests {
     fn rollout_starts_at_rest_and_follows_the_torques() {
         let toml = include_str!("../../../../python/uvs/scenarios/leite-translation.toml");
         let s = crate::sim::scenario::Scenario::from_toml(toml).unwrap();
-        let n = super::super::runner::scenario_model(&s, GEN3).unwrap().dof();
+        let n = super::super::runner::scenario_model(&s, GEN3)
+            .unwrap()
+            .dof();
         let tau = vec![0.5; 3 * n];
         let r = rollout(&s, GEN3, &tau).unwrap();
         assert!(r.failed.is_none());
