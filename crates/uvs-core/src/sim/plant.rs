@@ -262,6 +262,60 @@ pub fn with_point_mass(model: Model, link: usize, m: f64) -> Result<Model> {
     model.with_parameters(&params)
 }
 
+/// The joint trajectory of [`rollout`]: positions and velocities, each row-major
+/// `(rows, n)`, row 0 the initial state; `failed` the step (and its error) that stopped it.
+#[derive(Debug, Clone)]
+pub struct Rollout {
+    pub n: usize,
+    pub q: Vec<f64>,
+    pub dq: Vec<f64>,
+    pub failed: Option<(usize, UvsError)>,
+}
+
+/// The plant of `scenario` (its URDF text `urdf`) driven open loop by the torque rows `tau`
+/// (row-major, `steps × n`) from the scenario's `initial_q` at rest. For comparisons of the two
+/// plants (joint limits, dynamics). Errors: the plant cannot be built, or `tau` is not finite
+/// or not a whole number of rows; a step that fails ends the rollout (`Rollout::failed`).
+pub fn rollout(scenario: &super::scenario::Scenario, urdf: &str, tau: &[f64]) -> Result<Rollout> {
+    let s = scenario;
+    let model = super::runner::scenario_model(s, urdf)?;
+    let n = model.dof();
+    let steps = tau.len() / n.max(1);
+    check_len("tau", steps * n, tau.len())?;
+    check_finite("tau", tau)?;
+    let q0 = s
+        .robot
+        .initial_q
+        .clone()
+        .ok_or_else(|| UvsError::Model("scenario: robot.initial_q is required".into()))?;
+    let (marker, _) = s.robot.marker_corners_local();
+    let mut plant = Plant::new(
+        model,
+        s.robot.tip(),
+        &marker,
+        s.robot.damping,
+        s.robot.payload_kg,
+        &q0,
+    )?;
+    let mut out = Rollout {
+        n,
+        q: Vec::with_capacity((steps + 1) * n),
+        dq: Vec::with_capacity((steps + 1) * n),
+        failed: None,
+    };
+    out.q.extend_from_slice(plant.q());
+    out.dq.extend_from_slice(plant.dq());
+    for k in 0..steps {
+        if let Err(e) = plant.step(&tau[k * n..(k + 1) * n], s.dt) {
+            out.failed = Some((k, e));
+            break;
+        }
+        out.q.extend_from_slice(plant.q());
+        out.dq.extend_from_slice(plant.dq());
+    }
+    Ok(out)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -335,5 +389,28 @@ mod tests {
             p.step(&tau, dt).unwrap();
         }
         assert!(p.q()[0] > 2.0 * std::f64::consts::PI, "{}", p.q()[0]);
+    }
+
+    #[test]
+    fn rollout_starts_at_rest_and_follows_the_torques() {
+        let toml = include_str!("../../../../python/uvs/scenarios/leite-translation.toml");
+        let s = crate::sim::scenario::Scenario::from_toml(toml).unwrap();
+        let n = super::super::runner::scenario_model(&s, GEN3)
+            .unwrap()
+            .dof();
+        let tau = vec![0.5; 3 * n];
+        let r = rollout(&s, GEN3, &tau).unwrap();
+        assert!(r.failed.is_none());
+        assert_eq!((r.n, r.q.len(), r.dq.len()), (n, 4 * n, 4 * n));
+        assert!(r.dq[..n].iter().all(|v| *v == 0.0));
+        assert!(r.dq[3 * n..].iter().any(|v| *v != 0.0));
+        // a torque table that is not whole rows, or not finite, is refused
+        assert!(matches!(
+            rollout(&s, GEN3, &tau[..n + 1]),
+            Err(UvsError::Shape { arg: "tau", .. })
+        ));
+        let mut bad = tau.clone();
+        bad[1] = f64::NAN;
+        assert!(rollout(&s, GEN3, &bad).is_err());
     }
 }
