@@ -35,7 +35,7 @@ def test_every_new_arm_tracks_on_the_rust_plant(name):
 
 def test_laws_are_listed_with_their_kinds():
     kinds = [k for k, _ in uvs.scenarios.laws()]
-    assert kinds == ["leite", "wang-liu", "ibvs"]
+    assert kinds == ["leite", "wang-liu", "ibvs", "joint-tracking"]
 
 
 def test_leite_refuses_an_arm_it_was_not_written_for():

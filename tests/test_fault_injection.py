@@ -164,6 +164,7 @@ def test_drop_rate_and_success_are_validated():
     sc = uvs.scenarios.load(SC)
     assert sc["success"] == {
         "rms_px_max": 1.0,
+        "joint_rms_max": 0.01,
         "require_torques_within_limits": True,
         "require_joints_within_limits": True,
     }
