@@ -118,12 +118,22 @@ fn wang_liu_circle_tracks_and_beats_the_miscalibrated_baseline() {
         base.rms_px_last,
         m.rms_px_last
     );
-    // V of eq. (38) (true H(q), Δθ, Δφ) never grows, sampled once a second, on the Gen3 plant.
+    // V of eq. (38) (true H(q), Δθ in the filter's metric, Δφ), sampled once a second, on the
+    // Gen3 plant. The robust law drops the ẏ regressor that cancels the cross term
+    // `ΔθᵀŶĥ` of V̇ (R3), so V is bounded rather than monotone: it must fall by a tenth
+    // overall and never climb more than 0.5 % of V(0) above its running minimum (measured
+    // with the offset prior R9a: +0.11 % between 13 and 22 s; before it: monotone).
     let v = &wl.channel("lyapunov").unwrap().data;
-    let per_s = v.iter().step_by(100).collect::<Vec<_>>();
+    let per_s = v.iter().copied().step_by(100).collect::<Vec<_>>();
+    let v0 = per_s[0];
+    let mut lowest = v0;
+    for &x in &per_s {
+        assert!(x <= lowest + 5e-3 * v0, "V(38) climbed: {per_s:?}");
+        lowest = lowest.min(x);
+    }
     assert!(
-        per_s.windows(2).all(|w| w[1] <= w[0]),
-        "V(38) increased: {per_s:?}"
+        *per_s.last().unwrap() < 0.9 * v0,
+        "V(38) did not fall: {per_s:?}"
     );
     // One point does not identify M (eq. 48 needs seven non-coplanar positions): the estimate
     // must stay bounded, not converge. Identification with k = 4 is tested in wang_liu::sim_tests.
@@ -188,12 +198,14 @@ fn builtin_metrics_match_the_pre_refactor_values() {
         ),
         // The robust law, the scenario's default since issue 11 (information-filter camera
         // adaptation, docs/theory.md R9, and K4 = 10): recorded when it became the default.
-        // (The Γ-gradient robust law with K4 = 100 gave 2.337769513270726 px here.)
+        // (The Γ-gradient robust law with K4 = 100 gave 2.337769513270726 px here; the filter
+        // with the plain Γ prior of 100 first-frame informations 0.43073752090950873 px; since
+        // issue 10 the offset prior R9a and 10 first-frame informations.)
         (
             "wang-liu-circle",
             None,
-            0.43073752090950873,
-            13.991811768163137,
+            0.3180926674890669,
+            13.918940977812582,
         ),
         (
             "ibvs-baseline",

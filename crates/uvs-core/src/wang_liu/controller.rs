@@ -74,9 +74,15 @@ pub struct RobustParams {
     /// Forgetting time `T` (s) of the information filter (R9; 0 disables it and the law
     /// adapts by the Γ-gradient of R3–R4 instead).
     pub memory_s: f64,
-    /// Prior weight of the information filter: `εΓ` carries `prior_frames` times the
+    /// Prior weight of the information filter: `εΓ'` carries `prior_frames` times the
     /// information (trace) of the first frame.
     pub prior_frames: f64,
+    /// Prior of the image-offset parameters `m14`, `m24` relative to the others (R9a): the
+    /// prior metric is `εΓ'` with `Γ' = Γ` except `Γ'_{m14,m24} = offset_prior_ratio·Γ`. They
+    /// carry the principal point and the camera translation and do not enter the
+    /// depth-independent interaction matrix, so a small ratio lets the filter explain an image
+    /// offset by an offset first instead of by turning the Jacobian (1 = the plain Γ prior).
+    pub offset_prior_ratio: f64,
 }
 
 impl Default for RobustParams {
@@ -89,7 +95,8 @@ impl Default for RobustParams {
             b3: 0.0,
             printed_terms: false,
             memory_s: 10.0,
-            prior_frames: 100.0,
+            prior_frames: 10.0,
+            offset_prior_ratio: 0.01,
         }
     }
 }
@@ -110,14 +117,17 @@ impl RobustParams {
             && self.memory_s.is_finite()
             && self.memory_s >= 0.0
             && self.prior_frames.is_finite()
-            && self.prior_frames > 0.0;
+            && self.prior_frames > 0.0
+            && self.offset_prior_ratio.is_finite()
+            && self.offset_prior_ratio > 0.0
+            && self.offset_prior_ratio <= 1.0;
         if ok {
             Ok(())
         } else {
             Err(UvsError::Domain {
                 arg: "robust",
                 reason: "need 0 < min_depth_ratio < 1, ball_ratio > 0, dead zone >= 0, b3 >= 0, \
-                         memory_s >= 0, prior_frames > 0",
+                         memory_s >= 0, prior_frames > 0, 0 < offset_prior_ratio <= 1",
             })
         }
     }
@@ -137,8 +147,10 @@ impl RobustParams {
 pub struct InformationFilter {
     /// `R`: the exponentially forgotten information `Σ λ^j W_jᵀW_j` of the accepted frames.
     pub r_mat: SMatrix<f64, N_THETA, N_THETA>,
-    /// ε of the prior weight εΓ (set at the first frame, 0 before).
+    /// ε of the prior weight εΓ' (set at the first frame, 0 before).
     pub eps: f64,
+    /// The diagonal of the prior `εΓ'` (set at the first frame, zero before).
+    pub prior: Theta,
     /// Cholesky factor of `M = R + εΓ` (`None` before the first frame).
     chol: Option<nalgebra::linalg::Cholesky<f64, nalgebra::Const<N_THETA>>>,
     /// Time since the last accepted update (s).
@@ -155,6 +167,7 @@ impl InformationFilter {
         Self {
             r_mat: SMatrix::zeros(),
             eps: 0.0,
+            prior: Theta::zeros(),
             chol: None,
             since: 0.0,
             pending: false,
@@ -164,11 +177,11 @@ impl InformationFilter {
     }
 
     /// `½ δᵀ M δ` in the filter's metric (`None` before the first frame).
-    pub fn metric(&self, gamma: &Theta, d: &Theta) -> Option<f64> {
+    pub fn metric(&self, d: &Theta) -> Option<f64> {
         self.chol.as_ref()?;
         let mut m = self.r_mat * d;
         for j in 0..N_THETA {
-            m[j] += self.eps * gamma[j] * d[j];
+            m[j] += self.prior[j] * d[j];
         }
         Some(0.5 * d.dot(&m))
     }
@@ -202,17 +215,19 @@ impl InformationFilter {
             e2 += e.norm_squared();
         }
         if self.chol.is_none() {
-            let tg: f64 = gamma.iter().sum();
+            let gp = prior_metric(gamma, p);
+            let tg: f64 = gp.iter().sum();
             self.eps = p.prior_frames * info.trace() / tg;
             if !(self.eps.is_finite() && self.eps > 0.0) {
                 return None;
             }
+            self.prior = gp * self.eps;
         }
         let lam = (-self.since / p.memory_s).exp();
         let r_new = self.r_mat * lam + info;
         let mut m = r_new;
         for j in 0..N_THETA {
-            m[(j, j)] += self.eps * gamma[j];
+            m[(j, j)] += self.prior[j];
         }
         let chol = nalgebra::linalg::Cholesky::new(m)?;
         let h = chol.solve(&g);
@@ -221,7 +236,7 @@ impl InformationFilter {
             // The first frame fixes the metric (prior only) even if it is not used.
             let mut m0 = SMatrix::<f64, N_THETA, N_THETA>::zeros();
             for j in 0..N_THETA {
-                m0[(j, j)] = self.eps * gamma[j];
+                m0[(j, j)] = self.prior[j];
             }
             self.chol = nalgebra::linalg::Cholesky::new(m0);
         }
@@ -269,6 +284,16 @@ impl InformationFilter {
         }
         moved
     }
+}
+
+/// Robust law, the prior metric `Γ'` of the information filter (R9a): `Γ` with the entries
+/// of the image-offset parameters `m14`, `m24` (θ indices 3 and 7) scaled by
+/// `offset_prior_ratio`.
+pub fn prior_metric(gamma: &Theta, p: &RobustParams) -> Theta {
+    let mut g = *gamma;
+    g[3] *= p.offset_prior_ratio;
+    g[7] *= p.offset_prior_ratio;
+    g
 }
 
 /// What the law handled without stopping (cumulative control periods).
@@ -769,7 +794,7 @@ impl WangLiu {
     pub fn camera_lyapunov(&self, dtheta: &Theta) -> f64 {
         let gamma = &self.model.gains.gamma;
         if self.model.law == AdaptiveLaw::Robust && self.robust.memory_s > 0.0 {
-            if let Some(v) = self.info.metric(gamma, dtheta) {
+            if let Some(v) = self.info.metric(dtheta) {
                 return v;
             }
         }

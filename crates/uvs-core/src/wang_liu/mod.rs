@@ -35,7 +35,7 @@ mod sim_tests;
 mod tests;
 
 pub use controller::{
-    dead_zone, nominal_references, nominal_references_floored, null_space_projection,
+    dead_zone, nominal_references, nominal_references_floored, null_space_projection, prior_metric,
     project_theta, velocity_prediction_error, AdaptiveLaw, InformationFilter, LawEvents,
     NominalReferences, RobustParams, StepInput, WangLiu, WangLiuData, WangLiuGains, WangLiuModel,
 };

@@ -455,6 +455,7 @@ fn information_filter_update_lowers_v_in_its_own_metric() {
         let p = RobustParams {
             memory_s: rng.uniform(0.5, 20.0),
             prior_frames: 10f64.powf(rng.uniform(-1.0, 3.0)),
+            offset_prior_ratio: 10f64.powf(rng.uniform(-3.0, 0.0)),
             ..RobustParams::default()
         };
         let mut f = InformationFilter::new();
@@ -503,16 +504,24 @@ fn information_filter_update_lowers_v_in_its_own_metric() {
                 _ => n2 * rng.uniform(1.0, 3.0),
             };
             let res = f.update(&th, s.m34, &x, &y, d2, &gamma, &p);
+            // The prior εΓ' (R9a): Γ with the offset entries scaled, times ε.
+            let gp = prior_metric(&gamma, &p);
+            for j in 0..N_THETA {
+                assert!((f.prior[j] - f.eps * gp[j]).abs() <= 1e-12 * f.prior[j].abs());
+            }
+            assert_eq!(gp[3], gamma[3] * p.offset_prior_ratio);
+            assert_eq!(gp[7], gamma[7] * p.offset_prior_ratio);
+            assert_eq!(gp[0], gamma[0]);
             let mut lam_m = r_old * lam;
             for j in 0..N_THETA {
-                lam_m[(j, j)] += f.eps * gamma[j];
+                lam_m[(j, j)] += f.prior[j];
             }
             let v_before = if first {
-                0.5 * gnorm2(&dth, &gamma) * f.eps
+                0.5 * gnorm2(&dth, &gp) * f.eps
             } else {
                 let mut m = r_old;
                 for j in 0..N_THETA {
-                    m[(j, j)] += f.eps * gamma[j];
+                    m[(j, j)] += f.prior[j];
                 }
                 0.5 * dth.dot(&(m * dth))
             };
@@ -529,7 +538,7 @@ fn information_filter_update_lowers_v_in_its_own_metric() {
                         e2 += e.norm_squared();
                     }
                     let q = e2 - g.dot(&f.solve(&g).unwrap());
-                    let v_after = f.metric(&gamma, &(next - s.theta)).unwrap();
+                    let v_after = f.metric(&(next - s.theta)).unwrap();
                     let predicted = 0.5 * (dth.dot(&(lam_m * dth)) - q + n2);
                     let scale = v_before.abs() + n2 + e2;
                     assert!(
@@ -563,8 +572,8 @@ fn information_filter_update_lowers_v_in_its_own_metric() {
             }
             let mut pz = z;
             f.project(&mut pz, &x, s.m34, z_min);
-            let before = f.metric(&gamma, &(z - s.theta)).unwrap();
-            let after = f.metric(&gamma, &(pz - s.theta)).unwrap();
+            let before = f.metric(&(z - s.theta)).unwrap();
+            let after = f.metric(&(pz - s.theta)).unwrap();
             assert!(
                 after <= before * (1.0 + 1e-9) + 1e-300,
                 "projection expanded: {after} > {before}"
@@ -575,4 +584,69 @@ fn information_filter_update_lowers_v_in_its_own_metric() {
         accepted > 500 && skipped > 100,
         "accepted {accepted}, skipped {skipped}"
     );
+}
+
+/// R9a: when the initial estimate is wrong only in its image offset (m14, m24) and the point
+/// has not moved yet (one position, the start of every run), the offset prior lets the filter
+/// explain the projection error by the offset parameters: the interaction-matrix parameters
+/// (the other nine) move less than a tenth of what they move under the plain Γ prior
+/// (ratio 1; with the regressor-scaled Γ each row spreads its correction over its parameters
+/// in proportion to `1/Γ'_j`, about 5 of 105 shares with the ratio 0.01 against 5 of 6
+/// without), and the offset error is removed to a tenth while the plain prior leaves most of
+/// it (the correction went into turning the Jacobian instead).
+#[test]
+fn offset_prior_explains_an_image_offset_by_the_offset_parameters() {
+    let mut rng = Rng(311);
+    for _ in 0..50 {
+        let s = random_scene(&mut rng, 1, 4, 0.0);
+        let x = loop {
+            let x = rng.vec3(0.5);
+            if depth(&s.theta, s.m34, &x) > 0.3 * s.m34 {
+                break x;
+            }
+        };
+        let cz = depth(&s.theta, s.m34, &x);
+        let pu = s.theta[0] * x[0] + s.theta[1] * x[1] + s.theta[2] * x[2] + s.theta[3];
+        let pv = s.theta[4] * x[0] + s.theta[5] * x[1] + s.theta[6] * x[2] + s.theta[7];
+        let y = Vector2::new(pu / cz, pv / cz);
+        let mut th0 = s.theta;
+        th0[3] += cz * rng.uniform(-80.0, 80.0);
+        th0[7] += cz * rng.uniform(-80.0, 80.0);
+        // Γ as the scenarios scale it: each parameter by its regressor column at the start.
+        let w = regressor_w(&x, &y);
+        let gamma = Theta::from_fn(|j, _| (w[(0, j)].powi(2) + w[(1, j)].powi(2)).max(1e-6));
+        let run = |ratio: f64| {
+            let p = RobustParams {
+                prior_frames: 10.0,
+                offset_prior_ratio: ratio,
+                ..RobustParams::default()
+            };
+            let mut f = InformationFilter::new();
+            let mut th = th0;
+            for _ in 0..30 {
+                f.since = 1.0 / 120.0;
+                if let Some(t) = f.update(&th, s.m34, &[x], &[y], 0.0, &gamma, &p) {
+                    th = t;
+                }
+            }
+            let mut jac = 0.0;
+            for j in (0..N_THETA).filter(|j| *j != 3 && *j != 7) {
+                jac += (th[j] - th0[j]).powi(2);
+            }
+            let off = ((th[3] - s.theta[3]).powi(2) + (th[7] - s.theta[7]).powi(2)).sqrt();
+            (jac.sqrt(), off)
+        };
+        let off0 = ((th0[3] - s.theta[3]).powi(2) + (th0[7] - s.theta[7]).powi(2)).sqrt();
+        let (jac_plain, off_plain) = run(1.0);
+        let (jac_off, off_off) = run(0.01);
+        assert!(
+            jac_off < 0.1 * jac_plain,
+            "Jacobian parameters moved {jac_off} (offset prior) vs {jac_plain} (plain)"
+        );
+        assert!(off_off < 0.1 * off0, "offset left {off_off} of {off0}");
+        assert!(
+            off_plain > 0.3 * off0,
+            "plain prior removed the offset: {off_plain} of {off0}"
+        );
+    }
 }

@@ -110,6 +110,9 @@ pub struct WangLiuConfig {
     /// Robust law: prior weight of the information filter, in first-frame informations.
     #[serde(default = "default_prior_frames")]
     pub prior_frames: f64,
+    /// Robust law: prior of the image-offset parameters m14, m24 relative to Γ (R9a).
+    #[serde(default = "default_offset_prior_ratio")]
+    pub offset_prior_ratio: f64,
     /// Robust law: discount ξ of the smoother α–β–γ tracker whose velocities feed the
     /// velocity-prediction term.
     #[serde(default = "default_adapt_xi")]
@@ -141,6 +144,9 @@ fn default_memory_s() -> f64 {
 }
 fn default_prior_frames() -> f64 {
     RobustParams::default().prior_frames
+}
+fn default_offset_prior_ratio() -> f64 {
+    RobustParams::default().offset_prior_ratio
 }
 
 fn validate(c: &WangLiuConfig) -> Result<()> {
@@ -183,6 +189,7 @@ fn robust_params(c: &WangLiuConfig) -> RobustParams {
         printed_terms: c.printed_terms,
         memory_s: c.memory_s,
         prior_frames: c.prior_frames,
+        offset_prior_ratio: c.offset_prior_ratio,
     }
 }
 
