@@ -3,10 +3,10 @@ controller's default envelope on the Rust plant, with the IBVS baseline given th
 camera (``ibvs-uncalibrated``) beside it. The full N = 300 figures are in docs/robustness.md.
 
 The issue's bar is 95 % success for both laws; it is not met yet (Leite–Lizarralde 66 %, 89 %
-without the joint-velocity criterion; Wang & Liu's robust law 17 %; docs/robustness.md). These
+without the joint-velocity criterion; Wang & Liu's robust law 78 %; docs/robustness.md). These
 tests pin what is achieved, so that a change that loses it fails: no run stops on an error,
-each law beats the baseline given the same wrong camera, and the Leite–Lizarralde success
-rate stays at its measured level."""
+each law beats the baseline given the same wrong camera, and each law's success rate stays at
+its measured level."""
 
 from __future__ import annotations
 
@@ -66,4 +66,7 @@ def test_wang_liu_robust_law_never_aborts_across_its_default_envelope(tmp_path):
     mine, base = _run(tmp_path, env, "wang-liu")
     info = f"{_describe('wang-liu', mine)}; {_describe('ibvs-uncalibrated', base)}"
     assert all(r["status"] == "ok" for r in mine), info
-    assert _rate(mine) > _rate(base), info
+    # measured 34/40 at seed 1 with the offset prior R9a (234/300 over the full envelope,
+    # docs/robustness.md; 19/40-class rates before it); the issue's bar is 38/40
+    assert _rate(mine) >= 0.75, info
+    assert _rate(mine) > _rate(base) + 0.4, info
