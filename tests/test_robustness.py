@@ -3,9 +3,9 @@ controller's default envelope on the Rust plant, with the IBVS baseline given th
 camera (``ibvs-uncalibrated``) beside it. The full N = 300 figures are in docs/robustness.md.
 
 The issue's bar is 95 % success for both laws; it is not met yet (Leite–Lizarralde 72 %,
-Wang & Liu's robust law 78 %; docs/robustness.md). These tests pin what is achieved, so that a change that loses it fails: no run stops on an error,
-each law beats the baseline given the same wrong camera, and each law's success rate stays at
-its measured level."""
+Wang & Liu's robust law 78 %; docs/robustness.md). These tests pin what is achieved, so that
+a change that loses it fails: no run stops on an error, each law beats the baseline given the
+same wrong camera, and each law's success rate stays at its measured level."""
 
 from __future__ import annotations
 
