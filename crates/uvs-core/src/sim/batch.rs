@@ -124,8 +124,14 @@ mod tests {
                 m
             })
         };
+        // Compared through `Debug` (shortest round-trip floats: exact), because an image run's
+        // joint-space metrics are NaN and NaN != NaN.
         for (i, (a, b)) in one.iter().zip(two.iter()).enumerate() {
-            assert_eq!(strip(a), strip(b), "job {i}");
+            assert_eq!(
+                format!("{:?}", strip(a)),
+                format!("{:?}", strip(b)),
+                "job {i}"
+            );
         }
         for (i, s) in sc.iter().enumerate().take(3) {
             let alone = runner::run(s, URDF, Some(0.3)).unwrap().metrics;
