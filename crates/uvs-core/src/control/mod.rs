@@ -57,7 +57,6 @@ pub struct LinkPoints {
     link: usize,
     points: [[f64; 3]; crate::wang_liu::K_MAX],
     k: usize,
-    jac: Vec<f64>,
 }
 
 impl LinkPoints {
@@ -76,14 +75,12 @@ impl LinkPoints {
         let mut pts = [[0.0; 3]; crate::wang_liu::K_MAX];
         pts[..points.len()].copy_from_slice(points);
         let data = Data::new(&kin);
-        let jac = vec![0.0; 3 * kin.dof()];
         Ok(LinkPoints {
             kin,
             data,
             link,
             points: pts,
             k: points.len(),
-            jac,
         })
     }
 
@@ -115,28 +112,47 @@ impl LinkPoints {
         x: &mut [nalgebra::Vector3<f64>],
         j: &mut [crate::wang_liu::PointJacobian],
     ) -> Result<()> {
-        let n = self.kin.dof();
         check_len("x", self.k, x.len().min(self.k))?;
         check_len("j", self.k, j.len().min(self.k))?;
-        let pose = dynamics::link_pose(&self.kin, &mut self.data, q, self.link)?;
-        for i in 0..self.k {
-            x[i] = pose.apply_point(&nalgebra::Vector3::from(self.points[i]));
-            dynamics::point_jacobian(
-                &self.kin,
-                &mut self.data,
-                q,
-                self.link,
-                &self.points[i],
-                &mut self.jac,
-            )?;
-            j[i].fill(0.0);
-            for r in 0..3 {
-                for c in 0..n {
-                    j[i][(r, c)] = self.jac[r * n + c];
-                }
-            }
-        }
-        Ok(())
+        // One kinematic pass for the link pose and all k Jacobians.
+        dynamics::link_points_jacobians(
+            &self.kin,
+            &mut self.data,
+            q,
+            self.link,
+            &self.points[..self.k],
+            &mut x[..self.k],
+            &mut j[..self.k],
+        )
+    }
+
+    /// The Slotine–Li products `τ = Y(q, q̇, q̇_r, q̈_r) π` and `Yᵀσ` on the kinematic model
+    /// (as [`ChainRegressor::torque_and_gradient`]), sharing this workspace's kinematics: after
+    /// [`LinkPoints::evaluate`] at the same q no kinematic pass is repeated.
+    #[allow(clippy::too_many_arguments)]
+    pub fn torque_and_gradient(
+        &mut self,
+        q: &[f64],
+        dq: &[f64],
+        dq_r: &[f64],
+        ddq_r: &[f64],
+        params: &[f64],
+        sigma: &[f64],
+        tau: &mut [f64],
+        grad: &mut [f64],
+    ) -> Result<()> {
+        dynamics::slotine_li_and_transpose_mul(
+            &self.kin,
+            &mut self.data,
+            q,
+            dq,
+            dq_r,
+            ddq_r,
+            Some(params),
+            sigma,
+            tau,
+            grad,
+        )
     }
 }
 

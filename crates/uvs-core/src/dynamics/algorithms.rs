@@ -79,8 +79,21 @@ fn params_of(model: &Model, params: Option<&[f64]>, i: usize) -> RigidInertia {
     model.inertias.get(i).copied().unwrap_or(RigidInertia::ZERO)
 }
 
-/// Joint transforms and base-frame poses of every body at q (q already validated).
+/// Joint transforms and base-frame poses of every body at q (q already validated). Skipped when
+/// `data` already holds them for this model and exactly this q (same bits): a controller period
+/// that needs the feature-point Jacobians and the Slotine–Li products computes them once.
 fn kinematics(model: &Model, data: &mut Data, q: &[f64]) {
+    let same = data.kin_id == model.kin_id
+        && data.kin_q.len() == q.len()
+        && data
+            .kin_q
+            .iter()
+            .zip(q)
+            .all(|(a, b)| a.to_bits() == b.to_bits());
+    if same {
+        return;
+    }
+    data.kin_id = 0;
     for i in 0..model.n {
         let xt = &model.x_tree[i];
         let rot = super::spatial::axis_rotation(&model.axes[i], q[i]);
@@ -94,6 +107,10 @@ fn kinematics(model: &Model, data: &mut Data, q: &[f64]) {
         } else {
             data.xworld[i - 1].compose(&x)
         };
+    }
+    if data.kin_q.len() == q.len() {
+        data.kin_q.copy_from_slice(q);
+        data.kin_id = model.kin_id;
     }
 }
 
@@ -261,6 +278,54 @@ pub fn point_jacobian(
         };
         for r in 0..3 {
             j_out[r * n + j] = col[r];
+        }
+    }
+    Ok(())
+}
+
+/// Base-frame positions `x_i` and 3×n point Jacobians `J_i` (`ẋ_i = J_i q̇`, written into the
+/// first n columns of each `j_out[i]`, the other `C − n` columns zeroed) of the points
+/// `points[i]` given in the frame of link `link`, from one kinematic pass: the same values as
+/// [`link_pose`] + [`point_jacobian`] per point (bit for bit), with each joint's base-frame axis
+/// computed once for all points.
+pub fn link_points_jacobians<const C: usize>(
+    model: &Model,
+    data: &mut Data,
+    q: &[f64],
+    link: usize,
+    points: &[[f64; 3]],
+    x_out: &mut [Vector3<f64>],
+    j_out: &mut [SMatrix<f64, 3, C>],
+) -> Result<()> {
+    let n = model.n;
+    check_len("x_out", points.len(), x_out.len())?;
+    check_len("j_out", points.len(), j_out.len())?;
+    if C < n {
+        return Err(UvsError::Domain {
+            arg: "j_out",
+            reason: "fewer Jacobian columns than joints",
+        });
+    }
+    for p in points {
+        check_finite("point", p)?;
+    }
+    let pose = link_pose(model, data, q, link)?;
+    let last = model.links.get(link).and_then(|l| l.body);
+    let mut axes = [Vector3::zeros(); C];
+    for j in 0..n {
+        if matches!(last, Some(b) if j <= b) {
+            axes[j] = data.xworld[j].r * model.axes[j];
+        }
+    }
+    for ((p, x), jac) in points.iter().zip(x_out.iter_mut()).zip(j_out.iter_mut()) {
+        let pw = pose.apply_point(&Vector3::new(p[0], p[1], p[2]));
+        *x = pw;
+        jac.fill(0.0);
+        for j in 0..n {
+            if matches!(last, Some(b) if j <= b) {
+                let col = axes[j].cross(&(pw - data.xworld[j].p));
+                jac.set_column(j, &col);
+            }
         }
     }
     Ok(())

@@ -31,8 +31,8 @@ pub use urdf::UrdfOptions;
 
 pub use algorithms::{
     coriolis_matrix, coriolis_matrix_by_columns, forward_dynamics, forward_kinematics, gravity,
-    link_pose, link_poses, mass_matrix, point_jacobian, regressor, regressor_transpose_mul, rnea,
-    slotine_li, slotine_li_and_transpose_mul, solve_last_mass,
+    link_points_jacobians, link_pose, link_poses, mass_matrix, point_jacobian, regressor,
+    regressor_transpose_mul, rnea, slotine_li, slotine_li_and_transpose_mul, solve_last_mass,
 };
 pub use inertial::{is_physically_consistent, pseudo_inertia, Inertial};
 pub use spatial::{RigidInertia, Sv, Transform};
@@ -75,6 +75,17 @@ pub struct Model {
     pub(crate) links: Vec<LinkFrame>,
     pub(crate) limits: Vec<JointLimits>,
     pub(crate) gravity: Vector3<f64>,
+    /// Identity of the kinematic structure (`axes`, `x_tree`): unique per constructed model,
+    /// shared by its clones, so that a [`Data`] can tell whether the joint transforms it holds
+    /// were computed for this model.
+    pub(crate) kin_id: u64,
+}
+
+/// A fresh [`Model::kin_id`].
+pub(crate) fn next_kin_id() -> u64 {
+    use std::sync::atomic::{AtomicU64, Ordering};
+    static NEXT: AtomicU64 = AtomicU64::new(1);
+    NEXT.fetch_add(1, Ordering::Relaxed)
 }
 
 impl Model {
@@ -182,6 +193,11 @@ pub struct Data {
     pub(crate) tmp: Vec<f64>,
     /// Per-body terms of the O(n²) Coriolis algorithm.
     pub(crate) cor: Vec<spatial::CoriolisBody>,
+    /// The model ([`Model::kin_id`]) and configuration `kin_q` that `xrel`/`xworld` hold
+    /// (0: none yet): the kinematics are computed once per configuration and reused by every
+    /// algorithm called on this workspace with the same q (bit for bit).
+    pub(crate) kin_id: u64,
+    pub(crate) kin_q: Vec<f64>,
 }
 
 impl Data {
@@ -200,6 +216,8 @@ impl Data {
             chol: vec![0.0; n * n],
             tmp: vec![0.0; n],
             cor: vec![spatial::CoriolisBody::default(); n],
+            kin_id: 0,
+            kin_q: vec![0.0; n],
         }
     }
 }

@@ -846,3 +846,103 @@ fn coriolis_two_pass_equals_the_column_by_column_reference() {
         }
     }
 }
+
+#[test]
+fn link_points_jacobians_equal_point_jacobian_bit_for_bit() {
+    let mut rng = Rng(77);
+    for model in [gen3(), gen3_reduced(GEN3), oblique()] {
+        let n = model.dof();
+        let mut data = Data::new(&model);
+        let names: Vec<String> = model.links().iter().map(|l| l.name.clone()).collect();
+        for name in &names {
+            let link = model.link_index(name).unwrap();
+            let q = rng.vec(n, 3.0);
+            let pts: Vec<[f64; 3]> = (0..4)
+                .map(|_| {
+                    [
+                        rng.uniform(-0.1, 0.1),
+                        rng.uniform(-0.1, 0.1),
+                        rng.uniform(-0.1, 0.1),
+                    ]
+                })
+                .collect();
+            let mut x = vec![Vector3::zeros(); 4];
+            let mut jac = vec![nalgebra::SMatrix::<f64, 3, 7>::from_element(9.0); 4];
+            link_points_jacobians(&model, &mut data, &q, link, &pts, &mut x, &mut jac).unwrap();
+            let pose = link_pose(&model, &mut Data::new(&model), &q, link).unwrap();
+            for (i, p) in pts.iter().enumerate() {
+                let mut j = vec![0.0; 3 * n];
+                point_jacobian(&model, &mut Data::new(&model), &q, link, p, &mut j).unwrap();
+                assert_eq!(x[i], pose.apply_point(&Vector3::from(*p)), "{name}");
+                for r in 0..3 {
+                    for c in 0..7 {
+                        let want = if c < n { j[r * n + c] } else { 0.0 };
+                        assert_eq!(jac[i][(r, c)].to_bits(), want.to_bits(), "{name} {r} {c}");
+                    }
+                }
+            }
+        }
+        // Too few columns, a wrong output length and a bad point are errors.
+        let q = vec![0.1; n];
+        let mut x = vec![Vector3::zeros(); 1];
+        let mut small = vec![nalgebra::SMatrix::<f64, 3, 2>::zeros(); 1];
+        assert!(
+            link_points_jacobians(&model, &mut data, &q, 0, &[[0.0; 3]], &mut x, &mut small)
+                .is_err()
+        );
+        let mut jac = vec![nalgebra::SMatrix::<f64, 3, 7>::zeros(); 2];
+        assert!(
+            link_points_jacobians(&model, &mut data, &q, 0, &[[0.0; 3]], &mut x, &mut jac).is_err()
+        );
+        let mut jac = vec![nalgebra::SMatrix::<f64, 3, 7>::zeros(); 1];
+        assert!(link_points_jacobians(
+            &model,
+            &mut data,
+            &q,
+            0,
+            &[[f64::NAN, 0.0, 0.0]],
+            &mut x,
+            &mut jac
+        )
+        .is_err());
+    }
+}
+
+/// The kinematics are reused only for the same model and the same q (bits): one workspace
+/// shared by models of equal dof, or called at another q, gives each model's own result.
+#[test]
+fn reused_kinematics_follow_the_model_and_q() {
+    let models = [gen3_reduced(GEN3), gen3_reduced(GEN3_SEED), oblique()];
+    let mut shared = Data::new(&models[0]);
+    let mut rng = Rng(5);
+    for _ in 0..5 {
+        let q = rng.vec(4, 3.0);
+        let q2: Vec<f64> = q.iter().map(|v| v + 1e-3).collect();
+        for qq in [&q, &q2, &q] {
+            for m in &models {
+                let link = m.link_index(m.tip_link()).unwrap();
+                let mut own = Data::new(m);
+                let got = link_pose(m, &mut shared, qq, link).unwrap();
+                let want = link_pose(m, &mut own, qq, link).unwrap();
+                assert_eq!(got.r, want.r);
+                assert_eq!(got.p, want.p);
+                let (mut a, mut b) = (vec![0.0; 16], vec![0.0; 16]);
+                mass_matrix(m, &mut shared, qq, &mut a).unwrap();
+                mass_matrix(m, &mut own, qq, &mut b).unwrap();
+                assert_eq!(a, b);
+            }
+        }
+    }
+    // A clone with other parameters shares the kinematics (same structure).
+    let m = &models[0];
+    let p2 = rng.params(4);
+    let m2 = m.clone().with_parameters(&p2).unwrap();
+    let q = rng.vec(4, 1.0);
+    let mut t1 = vec![0.0; 4];
+    let mut t2 = vec![0.0; 4];
+    rnea(m, &mut shared, &q, &q, &q, &mut t1).unwrap();
+    rnea(&m2, &mut shared, &q, &q, &q, &mut t2).unwrap();
+    let mut t3 = vec![0.0; 4];
+    rnea(&m2, &mut Data::new(&m2), &q, &q, &q, &mut t3).unwrap();
+    assert_eq!(t2, t3);
+}

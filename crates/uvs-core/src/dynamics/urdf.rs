@@ -535,6 +535,7 @@ impl Model {
             links,
             limits,
             gravity: Vector3::new(0.0, 0.0, -9.81),
+            kin_id: super::next_kin_id(),
         })
     }
 }

@@ -31,9 +31,47 @@ use crate::error::{Result, UvsError};
 /// Largest rank of `Q̂` for points on one rigid link (the dimension of a twist).
 pub const MAX_RANK: usize = 6;
 
+/// Symmetric eigen-decomposition of the used `M×M` block of `g` by nalgebra's fixed-size
+/// symmetric QR iteration of exactly that size, embedded in the padded outputs (directions
+/// `j ≥ M`: unit vectors with the padding value `g[(j, j)]`). A macro, one function per size:
+/// nalgebra's decompositions need concrete fixed dimensions.
+macro_rules! block_eigen {
+    ($name:ident, $m:literal) => {
+        fn $name(
+            g: &SMatrix<f64, N_MAX, N_MAX>,
+        ) -> Result<(SVector<f64, N_MAX>, SMatrix<f64, N_MAX, N_MAX>)> {
+            let b: SMatrix<f64, $m, $m> = g.fixed_view::<$m, $m>(0, 0).into_owned();
+            let e = SymmetricEigen::try_new(b, f64::EPSILON, 1000).ok_or(UvsError::Singular {
+                what: "eigen-decomposition of the Gram matrix failed",
+            })?;
+            let mut vals = SVector::<f64, N_MAX>::zeros();
+            let mut vecs = SMatrix::<f64, N_MAX, N_MAX>::identity();
+            for j in 0..N_MAX {
+                if j < $m {
+                    vals[j] = e.eigenvalues[j];
+                    for a in 0..$m {
+                        vecs[(a, j)] = e.eigenvectors[(a, j)];
+                    }
+                } else {
+                    vals[j] = g[(j, j)];
+                }
+            }
+            Ok((vals, vecs))
+        }
+    };
+}
+block_eigen!(block_eigen_3, 3);
+block_eigen!(block_eigen_4, 4);
+block_eigen!(block_eigen_5, 5);
+block_eigen!(block_eigen_6, 6);
+block_eigen!(block_eigen_7, 7);
+const _: () = assert!(N_MAX == 7, "gram_eigen dispatches sizes 3..=7");
+
 /// Eigen-decomposition `(values, vectors)` of the padded Gram matrix whose used block is `m×m`:
 /// closed form for `m ≤ 2` (one feature point: the 2×2 Gram of the right inverse — a Jacobi
-/// rotation, exact to rounding), nalgebra's symmetric QR iteration otherwise. The padded
+/// rotation, exact to rounding), otherwise nalgebra's symmetric QR iteration on the `m×m` block
+/// itself (a fixed-size matrix of that size, not the zero-padded `N_MAX×N_MAX`: the padded
+/// matrix is block diagonal, so both give the same decomposition up to rounding). The padded
 /// directions `j ≥ m` are unit vectors with the padding value.
 fn gram_eigen(
     g: &SMatrix<f64, N_MAX, N_MAX>,
@@ -62,10 +100,22 @@ fn gram_eigen(
         }
         return Ok((vals, vecs));
     }
-    let e = SymmetricEigen::try_new(*g, f64::EPSILON, 1000).ok_or(UvsError::Singular {
-        what: "eigen-decomposition of the Gram matrix failed",
-    })?;
-    Ok((e.eigenvalues, e.eigenvectors))
+    match m {
+        3 => block_eigen_3(g),
+        4 => block_eigen_4(g),
+        5 => block_eigen_5(g),
+        6 => block_eigen_6(g),
+        _ => block_eigen_7(g),
+    }
+}
+
+/// The old padded decomposition (nalgebra's iteration on the whole zero-padded
+/// `N_MAX×N_MAX`), kept to check [`gram_eigen`] against.
+#[cfg(test)]
+fn gram_eigen_padded(
+    g: &SMatrix<f64, N_MAX, N_MAX>,
+) -> Option<(SVector<f64, N_MAX>, SMatrix<f64, N_MAX, N_MAX>)> {
+    SymmetricEigen::try_new(*g, f64::EPSILON, 1000).map(|e| (e.eigenvalues, e.eigenvectors))
 }
 
 /// Regularisation settings of [`Pinv`].
@@ -264,7 +314,9 @@ impl Pinv {
 
     fn gram_inv_apply(&self, v: &SVector<f64, N_MAX>) -> SVector<f64, N_MAX> {
         let mut out = SVector::<f64, N_MAX>::zeros();
-        for j in 0..N_MAX {
+        // The used directions are the first m ([`gram_eigen`]); the padded ones are unit
+        // vectors outside the used block and contribute nothing.
+        for j in 0..self.m {
             if self.dropped[j] {
                 continue;
             }
@@ -355,5 +407,85 @@ impl Pinv {
             p.set_column(r, &col);
         }
         p
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `Σ_{j used} v_j v_jᵀ / (λ_j + μ)` over the directions with weight in the used block.
+    fn damped_inverse(
+        e: &(SVector<f64, N_MAX>, SMatrix<f64, N_MAX, N_MAX>),
+        m: usize,
+        mu: f64,
+    ) -> SMatrix<f64, N_MAX, N_MAX> {
+        let mut out = SMatrix::<f64, N_MAX, N_MAX>::zeros();
+        for j in 0..N_MAX {
+            let w: f64 = (0..m).map(|a| e.1[(a, j)] * e.1[(a, j)]).sum();
+            if w > 0.5 {
+                let c = e.1.column(j).into_owned();
+                out += c * c.transpose() / (e.0[j] + mu);
+            }
+        }
+        out
+    }
+
+    /// The fixed-size decomposition of the used block equals the old padded one: the same
+    /// eigenvalues and the same damped Gram inverse, to rounding (random Gram matrices of
+    /// every size 1..=7, moderately and badly conditioned).
+    #[test]
+    fn block_eigen_equals_the_padded_decomposition() {
+        let mut seed = 0x2545_f491_4f6c_dd1du64;
+        let mut rnd = || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        };
+        for m in 1..=N_MAX {
+            for trial in 0..50 {
+                let rows = m + 3;
+                let mut q = SMatrix::<f64, 12, N_MAX>::zeros();
+                for r in 0..rows {
+                    for c in 0..m {
+                        q[(r, c)] = rnd() * 10f64.powi((c as i32) * (trial % 3) - 2);
+                    }
+                }
+                let mut g = SMatrix::<f64, N_MAX, N_MAX>::zeros();
+                for a in 0..m {
+                    for b in 0..m {
+                        g[(a, b)] = (0..rows).map(|r| q[(r, a)] * q[(r, b)]).sum();
+                    }
+                }
+                let trace: f64 = (0..m).map(|a| g[(a, a)]).sum();
+                for a in m..N_MAX {
+                    g[(a, a)] = 2.0 * trace;
+                }
+                let new = gram_eigen(&g, m).unwrap();
+                let old = gram_eigen_padded(&g).unwrap();
+                let mut ln: Vec<f64> = (0..m).map(|j| new.0[j]).collect();
+                let mut lo: Vec<f64> = (0..N_MAX)
+                    .filter(|j| (0..m).map(|a| old.1[(a, *j)].powi(2)).sum::<f64>() > 0.5)
+                    .map(|j| old.0[j])
+                    .collect();
+                ln.sort_by(f64::total_cmp);
+                lo.sort_by(f64::total_cmp);
+                assert_eq!(ln.len(), lo.len());
+                let lmax = lo[m - 1];
+                for (a, b) in ln.iter().zip(&lo) {
+                    assert!((a - b).abs() <= 1e-13 * lmax, "m={m}: {ln:?} vs {lo:?}");
+                }
+                let mu = 1e-3 * lmax;
+                let dn = damped_inverse(&new, m, mu);
+                let dold = damped_inverse(&old, m, mu);
+                let scale = dold.abs().max();
+                assert!(
+                    (dn - dold).abs().max() <= 1e-11 * scale,
+                    "m={m}: {}",
+                    (dn - dold).abs().max() / scale
+                );
+            }
+        }
     }
 }

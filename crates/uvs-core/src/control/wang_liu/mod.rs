@@ -10,7 +10,7 @@
 
 pub mod config;
 
-use super::{saturate_slice, ChainRegressor, LinkPoints, NullSpaceTask};
+use super::{saturate_slice, LinkPoints, NullSpaceTask};
 use crate::control::servo::Events;
 use crate::dynamics::{self, Model};
 use crate::error::{check_finite, check_len, Result, UvsError};
@@ -33,7 +33,8 @@ pub struct WangLiuStatus {
 /// Wang & Liu eqs. (32)–(34) on an arm of 1 to 7 active joints.
 pub struct WangLiuController {
     wl: WangLiu,
-    regressor: ChainRegressor,
+    /// The feature points and, on the same model and workspace, the Slotine–Li products
+    /// (one kinematic pass per period serves both).
     points: LinkPoints,
     k: usize,
     n: usize,
@@ -103,13 +104,11 @@ impl WangLiuController {
             });
         }
         let k1 = wl.model().gains.k1;
-        let regressor = ChainRegressor::new(model.clone())?;
         let points = LinkPoints::new(model, link, points)?;
         let mut lim = JointVector::zeros();
         lim.as_mut_slice()[..n].copy_from_slice(tau_limit);
         Ok(WangLiuController {
             wl,
-            regressor,
             points,
             k: dims.k(),
             n,
@@ -329,7 +328,7 @@ impl WangLiuController {
             }
             self.wl.step(&inp, dt)?;
             let mut f_phi = JointVector::zeros();
-            self.regressor.torque_and_gradient(
+            self.points.torque_and_gradient(
                 q,
                 dq,
                 self.wl.qdot_r(),
@@ -367,7 +366,7 @@ impl WangLiuController {
             self.events.hold_steps += 1;
             let zero = [0.0; N_MAX];
             let mut f_phi = JointVector::zeros();
-            self.regressor.torque_and_gradient(
+            self.points.torque_and_gradient(
                 q,
                 dq,
                 &zero[..n],
