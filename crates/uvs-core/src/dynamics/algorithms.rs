@@ -83,15 +83,17 @@ fn params_of(model: &Model, params: Option<&[f64]>, i: usize) -> RigidInertia {
 /// `data` already holds them for this model and exactly this q (same bits): a controller period
 /// that needs the feature-point Jacobians and the Slotine–Li products computes them once.
 fn kinematics(model: &Model, data: &mut Data, q: &[f64]) {
-    let same = data.kin_id == model.kin_id
-        && data.kin_q.len() == q.len()
-        && data
-            .kin_q
-            .iter()
-            .zip(q)
-            .all(|(a, b)| a.to_bits() == b.to_bits());
-    if same {
-        return;
+    if data.kin_id == model.kin_id && data.kin_q.len() == q.len() {
+        let mut same = true;
+        for i in 0..q.len() {
+            if data.kin_q[i].to_bits() != q[i].to_bits() {
+                same = false;
+                break;
+            }
+        }
+        if same {
+            return;
+        }
     }
     data.kin_id = 0;
     for i in 0..model.n {

@@ -170,7 +170,7 @@ pub fn scaled_damped_pinv(
     eps_rel: f64,
     lambda_rel: f64,
 ) -> Option<(Matrix4x3<f64>, Matrix4<f64>, f64)> {
-    if !(a_v.is_finite() && a_v > 0.0) || j_v.iter().any(|v| !v.is_finite()) {
+    if !(a_v.is_finite() && a_v > 0.0) || j_v.as_slice().iter().any(|v| !v.is_finite()) {
         return None;
     }
     let d = Vector3::new(1.0, 1.0, 0.5 / a_v.sqrt());
@@ -179,12 +179,11 @@ pub fn scaled_damped_pinv(
         js[(2, c)] *= d[2];
     }
     let jjt: Matrix3<f64> = js * js.transpose();
-    let eig = jjt.symmetric_eigenvalues();
-    let smax2 = eig.max();
+    let (lmin, smax2) = crate::control::symmetric_eigenvalues_3x3(&jjt);
     if !(smax2.is_finite() && smax2 > 0.0) {
         return None;
     }
-    let smin2 = eig.min().max(0.0);
+    let smin2 = lmin.max(0.0);
     let ratio = (smin2 / smax2).sqrt();
     let lambda2 = if ratio >= eps_rel {
         0.0
