@@ -351,36 +351,6 @@ impl<const N: usize> SlotineLiRegressor<N> for ModelRegressor<N> {
     }
 }
 
-/// The eigenvalues `(λ_min, λ_max)` of a symmetric 3×3 matrix in closed form (Smith 1961, the
-/// trigonometric solution of the characteristic cubic): with `q = tr A / 3`,
-/// `p = √(‖A − qI‖²_F / 6)` and `r = det((A − qI)/p) / 2`, `φ = acos(r)/3`,
-/// `λ_max = q + 2p cos φ` and `λ_min = q + 2p cos(φ + 2π/3)`. Accurate to a few ulps of
-/// `max |λ|` (as the iterative solver), with no iteration; used for the damping of the 3×4
-/// image-Jacobian pseudo-inverses (Leite–Lizarralde Table 1 `Ĵ_v^†`, robust R3).
-pub fn symmetric_eigenvalues_3x3(a: &Matrix3<f64>) -> (f64, f64) {
-    let p1 = a[(0, 1)] * a[(0, 1)] + a[(0, 2)] * a[(0, 2)] + a[(1, 2)] * a[(1, 2)];
-    let q = (a[(0, 0)] + a[(1, 1)] + a[(2, 2)]) / 3.0;
-    let (d0, d1, d2) = (a[(0, 0)] - q, a[(1, 1)] - q, a[(2, 2)] - q);
-    let p2 = d0 * d0 + d1 * d1 + d2 * d2 + 2.0 * p1;
-    if p2.is_nan() {
-        return (f64::NAN, f64::NAN);
-    }
-    if p2 <= 0.0 {
-        // A multiple of the identity.
-        return (q, q);
-    }
-    let p = (p2 / 6.0).sqrt();
-    let (b00, b11, b22) = (d0 / p, d1 / p, d2 / p);
-    let (b01, b02, b12) = (a[(0, 1)] / p, a[(0, 2)] / p, a[(1, 2)] / p);
-    let det = b00 * (b11 * b22 - b12 * b12) - b01 * (b01 * b22 - b12 * b02)
-        + b02 * (b01 * b12 - b11 * b02);
-    let r = (0.5 * det).clamp(-1.0, 1.0);
-    let phi = r.acos() / 3.0;
-    let lmax = q + 2.0 * p * phi.cos();
-    let lmin = q + 2.0 * p * (phi + 2.0 * std::f64::consts::FRAC_PI_3).cos();
-    (lmin, lmax)
-}
-
 /// Damped right pseudo-inverse `Jᵀ (J Jᵀ + λ² I)⁻¹` of a 3×4 matrix.
 ///
 /// The damping follows Nakamura–Hanafusa / Chiaverini: with `σ_min` the smallest singular value
@@ -457,54 +427,6 @@ mod tests {
             let only = jjt.symmetric_eigenvalues();
             assert_eq!(full.min().to_bits(), only.min().to_bits());
         }
-    }
-
-    #[test]
-    fn closed_form_3x3_eigenvalues_equal_the_iterative_ones() {
-        let mut seed = 0x9e37_79b9_7f4a_7c15u64;
-        let mut rnd = || {
-            seed ^= seed << 13;
-            seed ^= seed >> 7;
-            seed ^= seed << 17;
-            (seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
-        };
-        for trial in 0..2000 {
-            // J Jᵀ of random 3×4 Jacobians with row scales up to 1e4 and near-rank-deficient ones.
-            let mut j = Matrix3x4::from_fn(|_, _| rnd());
-            let s = 10f64.powi(trial % 5);
-            for c in 0..4 {
-                j[(0, c)] *= s;
-                j[(1, c)] *= 1.0 + 0.5 * rnd();
-            }
-            if trial % 7 == 0 {
-                let r = j.row(0) * 0.3 + j.row(1) * (1.0 + 1e-6 * rnd());
-                j.set_row(2, &r);
-            }
-            let a: Matrix3<f64> = j * j.transpose();
-            let it = a.symmetric_eigenvalues();
-            let (lmin, lmax) = symmetric_eigenvalues_3x3(&a);
-            let scale = it.max();
-            assert!(
-                (lmin - it.min()).abs() <= 1e-14 * scale,
-                "{trial}: {lmin} vs {}",
-                it.min()
-            );
-            assert!(
-                (lmax - it.max()).abs() <= 1e-14 * scale,
-                "{trial}: {lmax} vs {}",
-                it.max()
-            );
-        }
-        // Diagonal and multiples of the identity, and NaN.
-        let d = Matrix3::from_diagonal(&nalgebra::Vector3::new(3.0, 1.0, 2.0));
-        assert_eq!(symmetric_eigenvalues_3x3(&d), (1.0, 3.0));
-        assert_eq!(
-            symmetric_eigenvalues_3x3(&(Matrix3::identity() * 2.0)),
-            (2.0, 2.0)
-        );
-        assert!(symmetric_eigenvalues_3x3(&Matrix3::from_element(f64::NAN))
-            .0
-            .is_nan());
     }
 
     #[test]

@@ -179,11 +179,12 @@ pub fn scaled_damped_pinv(
         js[(2, c)] *= d[2];
     }
     let jjt: Matrix3<f64> = js * js.transpose();
-    let (lmin, smax2) = crate::control::symmetric_eigenvalues_3x3(&jjt);
+    let eig = jjt.symmetric_eigenvalues();
+    let smax2 = eig.max();
     if !(smax2.is_finite() && smax2 > 0.0) {
         return None;
     }
-    let smin2 = lmin.max(0.0);
+    let smin2 = eig.min().max(0.0);
     let ratio = (smin2 / smax2).sqrt();
     let lambda2 = if ratio >= eps_rel {
         0.0
