@@ -57,7 +57,6 @@ pub struct LinkPoints {
     link: usize,
     points: [[f64; 3]; crate::wang_liu::K_MAX],
     k: usize,
-    jac: Vec<f64>,
 }
 
 impl LinkPoints {
@@ -76,14 +75,12 @@ impl LinkPoints {
         let mut pts = [[0.0; 3]; crate::wang_liu::K_MAX];
         pts[..points.len()].copy_from_slice(points);
         let data = Data::new(&kin);
-        let jac = vec![0.0; 3 * kin.dof()];
         Ok(LinkPoints {
             kin,
             data,
             link,
             points: pts,
             k: points.len(),
-            jac,
         })
     }
 
@@ -115,28 +112,47 @@ impl LinkPoints {
         x: &mut [nalgebra::Vector3<f64>],
         j: &mut [crate::wang_liu::PointJacobian],
     ) -> Result<()> {
-        let n = self.kin.dof();
         check_len("x", self.k, x.len().min(self.k))?;
         check_len("j", self.k, j.len().min(self.k))?;
-        let pose = dynamics::link_pose(&self.kin, &mut self.data, q, self.link)?;
-        for i in 0..self.k {
-            x[i] = pose.apply_point(&nalgebra::Vector3::from(self.points[i]));
-            dynamics::point_jacobian(
-                &self.kin,
-                &mut self.data,
-                q,
-                self.link,
-                &self.points[i],
-                &mut self.jac,
-            )?;
-            j[i].fill(0.0);
-            for r in 0..3 {
-                for c in 0..n {
-                    j[i][(r, c)] = self.jac[r * n + c];
-                }
-            }
-        }
-        Ok(())
+        // One kinematic pass for the link pose and all k Jacobians.
+        dynamics::link_points_jacobians(
+            &self.kin,
+            &mut self.data,
+            q,
+            self.link,
+            &self.points[..self.k],
+            &mut x[..self.k],
+            &mut j[..self.k],
+        )
+    }
+
+    /// The Slotine–Li products `τ = Y(q, q̇, q̇_r, q̈_r) π` and `Yᵀσ` on the kinematic model
+    /// (as [`ChainRegressor::torque_and_gradient`]), sharing this workspace's kinematics: after
+    /// [`LinkPoints::evaluate`] at the same q no kinematic pass is repeated.
+    #[allow(clippy::too_many_arguments)]
+    pub fn torque_and_gradient(
+        &mut self,
+        q: &[f64],
+        dq: &[f64],
+        dq_r: &[f64],
+        ddq_r: &[f64],
+        params: &[f64],
+        sigma: &[f64],
+        tau: &mut [f64],
+        grad: &mut [f64],
+    ) -> Result<()> {
+        dynamics::slotine_li_and_transpose_mul(
+            &self.kin,
+            &mut self.data,
+            q,
+            dq,
+            dq_r,
+            ddq_r,
+            Some(params),
+            sigma,
+            tau,
+            grad,
+        )
     }
 }
 
@@ -348,8 +364,9 @@ pub fn damped_right_pinv_3x4(
 ) -> Result<(Matrix4x3<f64>, f64)> {
     check_finite("jacobian", j.as_slice())?;
     let jjt: Matrix3<f64> = j * j.transpose();
-    let eig = nalgebra::SymmetricEigen::new(jjt);
-    let smin2 = eig.eigenvalues.min().max(0.0);
+    // Only the smallest eigenvalue is needed: the eigenvalue-only iteration (the same
+    // rotations as the full decomposition, without accumulating the eigenvectors).
+    let smin2 = jjt.symmetric_eigenvalues().min().max(0.0);
     let smin = smin2.sqrt();
     let lambda2 = if smin >= eps {
         0.0
@@ -397,6 +414,19 @@ mod tests {
         assert!(l2 > 0.0);
         assert!(p.norm() < 4.0 / 0.05, "bounded: {}", p.norm());
         assert!(damped_right_pinv_3x4(&Matrix3x4::from_element(f64::NAN), 1e-3, 0.1).is_err());
+    }
+
+    #[test]
+    fn eigenvalue_only_iteration_equals_the_full_decomposition() {
+        let j = Matrix3x4::new(1.0, 0.2, -0.3, 0.1, 0.0, 1.5, 0.4, -0.2, 0.3, 0.1, 2.0, 0.5);
+        for k in 0..20 {
+            let jk = j.map(|v| v * (1.0 + 0.1 * k as f64))
+                + Matrix3x4::from_fn(|r, c| ((r * 4 + c + k) as f64 * 0.37).sin() * 0.2);
+            let jjt = jk * jk.transpose();
+            let full = nalgebra::SymmetricEigen::new(jjt).eigenvalues;
+            let only = jjt.symmetric_eigenvalues();
+            assert_eq!(full.min().to_bits(), only.min().to_bits());
+        }
     }
 
     #[test]

@@ -170,7 +170,7 @@ pub fn scaled_damped_pinv(
     eps_rel: f64,
     lambda_rel: f64,
 ) -> Option<(Matrix4x3<f64>, Matrix4<f64>, f64)> {
-    if !(a_v.is_finite() && a_v > 0.0) || j_v.iter().any(|v| !v.is_finite()) {
+    if !(a_v.is_finite() && a_v > 0.0) || j_v.as_slice().iter().any(|v| !v.is_finite()) {
         return None;
     }
     let d = Vector3::new(1.0, 1.0, 0.5 / a_v.sqrt());
