@@ -319,6 +319,32 @@ impl JointLimitShield {
 #[cfg(test)]
 mod tests {
     use super::*;
+    /// One rejection per rule of `SafetyConfig::validate`, and the accepted boundaries.
+    #[test]
+    fn safety_config_validate_rejects_each_rule() {
+        let ok = SafetyConfig::default();
+        assert!(ok.validate().is_ok());
+        let edge = SafetyConfig {
+            limit_margin_rad: 1e-9,
+            velocity_margin: 1.0,
+            ..SafetyConfig::default()
+        };
+        assert!(edge.validate().is_ok());
+        for v in [0.0, -0.1, f64::NAN, f64::INFINITY] {
+            let c = SafetyConfig {
+                limit_margin_rad: v,
+                ..SafetyConfig::default()
+            };
+            assert!(c.validate().is_err(), "limit_margin_rad = {v}");
+        }
+        for v in [0.0, -0.1, 1.0001, f64::NAN, f64::INFINITY] {
+            let c = SafetyConfig {
+                velocity_margin: v,
+                ..SafetyConfig::default()
+            };
+            assert!(c.validate().is_err(), "velocity_margin = {v}");
+        }
+    }
 
     fn lim(lower: f64, upper: f64, velocity: f64) -> JointLimits {
         JointLimits {

@@ -33,6 +33,8 @@ mod robust_tests;
 mod sim_tests;
 #[cfg(test)]
 mod tests;
+#[cfg(test)]
+mod value_tests;
 
 pub use controller::{
     dead_zone, nominal_references, nominal_references_floored, null_space_projection,

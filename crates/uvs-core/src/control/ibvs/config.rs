@@ -181,3 +181,42 @@ impl Servo for IbvsServo {
         &self.tel
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn with(key: &str, v: toml::Value) -> Result<toml::Table> {
+        let mut t: toml::Table = toml::from_str(
+            "kind = \"ibvs\"\npoints = 1\nlambda = 2.0\nk_v = [20.0]\nref_filter_tau = 0.01\n\
+             damping = 1e-3\n",
+        )
+        .unwrap();
+        t.insert(key.into(), v);
+        normalize(&t)
+    }
+
+    /// One rejection per rule of `validate`, and the accepted values.
+    #[test]
+    fn validate_rejects_each_rule() {
+        use toml::Value::{Array, Float, Integer, String as S};
+        for (k, v) in [
+            ("points", Integer(4)),
+            ("camera_estimate", S("initial-estimate".into())),
+            ("k_v", Array(vec![Float(1.0); 7])),
+        ] {
+            assert!(with(k, v.clone()).is_ok(), "{k} = {v} refused");
+        }
+        for (k, v) in [
+            ("points", Integer(3)),
+            ("camera_estimate", S("true".into())),
+            ("k_v", Array(vec![])),
+            ("k_v", Array(vec![Float(1.0); 8])),
+        ] {
+            assert!(
+                matches!(with(k, v.clone()), Err(UvsError::Model(_))),
+                "{k} = {v} accepted"
+            );
+        }
+    }
+}

@@ -135,3 +135,39 @@ impl Servo for JointTrackingServo {
         &self.tel
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn with(key: &str, v: toml::Value) -> Result<toml::Table> {
+        let mut t = toml::Table::new();
+        t.insert("kind".into(), toml::Value::String("joint-tracking".into()));
+        t.insert(key.into(), v);
+        normalize(&t)
+    }
+
+    /// One rejection per rule of `validate` (for both gain lists), and the accepted values.
+    #[test]
+    fn validate_rejects_each_rule() {
+        use toml::Value::{Array, Float};
+        for key in ["kp", "kd"] {
+            assert!(with(key, Array(vec![Float(1.0); 7])).is_ok());
+            assert!(with(key, Array(vec![Float(1e-9)])).is_ok());
+            for bad in [
+                vec![],
+                vec![Float(1.0); 8],
+                vec![Float(1.0), Float(0.0)],
+                vec![Float(-1.0)],
+                vec![Float(f64::NAN)],
+                vec![Float(f64::INFINITY)],
+            ] {
+                let v = Array(bad);
+                assert!(
+                    matches!(with(key, v.clone()), Err(UvsError::Model(_))),
+                    "{key} = {v} accepted"
+                );
+            }
+        }
+    }
+}

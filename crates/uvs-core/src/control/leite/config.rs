@@ -458,3 +458,35 @@ impl Servo for LeiteServo {
         &self.tel
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn with(key: &str, v: &str) -> Result<toml::Table> {
+        let mut t = toml::Table::new();
+        t.insert("kind".into(), toml::Value::String("leite".into()));
+        t.insert("optical_axis".into(), toml::Value::String("-z".into()));
+        t.insert(key.into(), toml::Value::String(v.into()));
+        normalize(&t)
+    }
+
+    /// One rejection per rule of `validate`, and the accepted values.
+    #[test]
+    fn validate_rejects_each_rule() {
+        for (k, v) in [
+            ("law", "printed"),
+            ("law", "robust"),
+            ("optical_axis", "+z"),
+            ("optical_axis", "-z"),
+        ] {
+            assert!(with(k, v).is_ok(), "{k} = {v} refused");
+        }
+        for (k, v) in [("law", "implementable"), ("optical_axis", "z")] {
+            assert!(
+                matches!(with(k, v), Err(UvsError::Model(_))),
+                "{k} = {v} accepted"
+            );
+        }
+    }
+}

@@ -18,6 +18,8 @@
 
 pub mod config;
 pub mod robust;
+#[cfg(test)]
+mod value_tests;
 
 pub use robust::{LeiteLaw, RobustGains};
 

@@ -461,3 +461,78 @@ impl Servo for WangLiuServo {
         &self.tel
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn base() -> toml::Table {
+        toml::from_str(
+            "kind = \"wang-liu\"\npoints = 1\nlambda = 15.0\nk1 = [1.0, 1.0, 0.2]\nk2 = 1e-6\n\
+             k3 = 1e-6\ngamma = 3e-6\nb1 = 2e-6\nb2 = 1e-9\nk4 = 100.0\nqddot_r_tau = 0.01\n",
+        )
+        .unwrap()
+    }
+
+    fn with(key: &str, v: toml::Value) -> Result<toml::Table> {
+        let mut t = base();
+        t.insert(key.into(), v);
+        normalize(&t)
+    }
+
+    /// One rejection per rule of `validate`, and the accepted boundary values.
+    #[test]
+    fn validate_rejects_each_rule() {
+        use toml::Value::{Array, Float, Integer, String as S};
+        let n = normalize(&base()).unwrap();
+        assert_eq!(n["kind"].as_str(), Some("wang-liu"));
+        assert_eq!(n["law"].as_str(), Some("robust"));
+        for (k, v) in [
+            ("points", Integer(4)),
+            ("law", S("printed".into())),
+            ("law", S("implementable".into())),
+            ("hold_gain", Float(0.0)),
+            ("gate_sigmas", Float(0.0)),
+            ("null_space_gain", Float(0.0)),
+            ("k1", Array(vec![Float(1.0); 7])),
+        ] {
+            assert!(with(k, v.clone()).is_ok(), "{k} = {v} refused");
+        }
+        for (k, v) in [
+            ("points", Integer(2)),
+            ("points", Integer(0)),
+            ("law", S("gradient".into())),
+            ("hold_gain", Float(-0.1)),
+            ("hold_gain", Float(f64::NAN)),
+            ("gate_px", Float(0.0)),
+            ("gate_px", Float(f64::INFINITY)),
+            ("gate_sigmas", Float(-1.0)),
+            ("gate_sigmas", Float(f64::NAN)),
+            ("min_depth_ratio", Float(1.0)),
+            ("ball_ratio", Float(0.0)),
+            ("dead_zone_sigmas", Float(-1.0)),
+            ("dead_zone_px", Float(-1.0)),
+            ("b3", Float(-1.0)),
+            ("memory_s", Float(-1.0)),
+            ("prior_frames", Float(0.0)),
+            ("k1", Array(vec![])),
+            ("k1", Array(vec![Float(1.0); 8])),
+            ("null_space_gain", Float(-0.5)),
+            ("null_space_gain", Float(f64::INFINITY)),
+        ] {
+            assert!(
+                matches!(with(k, v.clone()), Err(UvsError::Model(_))),
+                "{k} = {v} accepted"
+            );
+        }
+    }
+
+    #[test]
+    fn joint_gains_broadcast_copy_or_refuse() {
+        let g = joint_gains("k1", &[2.0], 3).unwrap();
+        assert_eq!(&g.as_slice()[..4], &[2.0, 2.0, 2.0, 0.0]);
+        let g = joint_gains("k1", &[1.0, 2.0, 3.0], 3).unwrap();
+        assert_eq!(&g.as_slice()[..4], &[1.0, 2.0, 3.0, 0.0]);
+        assert!(joint_gains("k1", &[1.0, 2.0], 3).is_err());
+    }
+}
