@@ -84,7 +84,11 @@ if ! cargo mutants --version >/dev/null 2>&1; then
 fi
 cargo mutants --version
 
-n=$(cargo mutants "${args[@]}" --list 2>/dev/null | wc -l)
+if ! list=$(cargo mutants "${args[@]}" --list); then
+    echo "mutants.sh: cargo mutants --list failed" >&2
+    exit 1
+fi
+n=$(printf '%s' "$list" | grep -c . || true)
 if [ "$n" -eq 0 ]; then
     echo "mutants.sh: no mutants generated: nothing to test"
     exit 0
@@ -105,7 +109,11 @@ rc=$?
 set -e
 echo "== cargo mutants exit $rc after $(( $(date +%s) - start )) s"
 mo="$out/mutants.out"
-count() { [ -f "$mo/$1.txt" ] && grep -c . "$mo/$1.txt" || echo 0; }
+count() {
+    local c=0
+    [ -f "$mo/$1.txt" ] && c=$(grep -c . "$mo/$1.txt" || true)
+    echo "${c:-0}"
+}
 echo "caught $(count caught), missed $(count missed), timeout $(count timeout), unviable $(count unviable)"
 missed=$( { [ -f "$mo/missed.txt" ] && grep -E "$GATED" "$mo/missed.txt"; } || true)
 if [ -n "$missed" ]; then
