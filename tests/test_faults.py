@@ -73,18 +73,15 @@ CASES = {
 #: With the robust Wang & Liu default (information filter, issue 11) nothing aborts any more,
 #: but the fault-free run is still at 1.9 px at 7 s (it settles under 1 px after about 10.5 s of
 #: the 60-s scenario), so every case fails the 7-10 s window on both plants and stays marked.
-#: With the offset prior (R9a, issue 10) every Wang & Liu case passes on the Rust plant; the
-#: PyBullet marks stay (not strict) until those runs are measured one by one.
+#: With the offset prior (R9a, issue 10) every Wang & Liu case passes on both plants, and so
+#: do the PyBullet Leite noise and outlier cases (measured 2026-12-17, full suite: XPASS);
+#: the 3-s occlusion still fails Leite on both plants.
 #: With the robust Leite law (merged since) the Rust plant passes 1 px of noise and the +300 px
 #: outlier; the 3-s occlusion still loses the track. The PyBullet marks stay (not strict) until
 #: those runs are measured one by one.
 FAILING: set[tuple[str, str, str]] = {
     ("rust", "leite-translation", "marker_lost_3s"),
-    *(
-        ("pybullet", "leite-translation", case)
-        for case in ("marker_lost_3s", "noise_1px", "outlier_300px")
-    ),
-    *(("pybullet", "wang-liu-circle", case) for case in CASES),
+    ("pybullet", "leite-translation", "marker_lost_3s"),
 }
 
 

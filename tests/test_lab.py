@@ -241,7 +241,10 @@ def test_hidden_marker_degrades_tracking_while_hidden():
         finally:
             run.close()
     (m0, l0), (m1, l1) = runs[False], runs[True]
-    hidden = (l1["t"] >= 4.2) & (l1["t"] < 4.5)
+    # vision counts as lost once no frame was accepted for the scenario's sample_timeout
+    lost_from = 4.0 + sc["controller"]["sample_timeout"] + 0.05
+    hidden = (l1["t"] >= lost_from) & (l1["t"] < 4.5)
+    assert hidden.sum() >= 10
     assert np.all(l1["vision_ok"][hidden] == 0) and np.all(l0["vision_ok"][hidden] == 1)
     assert l1["error_px"][hidden].max() > 2.0 * l0["error_px"][hidden].max()
     assert m1["frames_lost"] == 30 and m0["frames_lost"] == 0
