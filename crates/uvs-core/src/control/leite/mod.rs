@@ -592,8 +592,9 @@ mod tests {
     use crate::leite::{a_perp, a_z, planar_lengths};
     use nalgebra::SVector;
 
-    /// Decoupled double integrator `m_i q̈_i = τ_i`: `Y = diag(q̈_r)`, `π = m`.
-    struct PointMasses;
+    /// Decoupled double integrator `m_i q̈_i = τ_i`: `Y = diag(q̈_r)`, `π = m`
+    /// (`Y â = q̈_r ∘ â`, `Yᵀσ = q̈_r ∘ σ`; also used by the value tests).
+    pub(super) struct PointMasses;
     impl SlotineLiRegressor<4> for PointMasses {
         fn n_params(&self) -> usize {
             4

@@ -4,33 +4,9 @@
 
 use super::*;
 use crate::camera::OpticalAxis;
-use crate::control::SlotineLiRegressor;
 use nalgebra::{Matrix3x4, RowVector4, SVector};
 
-/// `m_i q̈_i = τ_i` with `Y = diag(q̈_r)`: `Y â = q̈_r ∘ â`, `Yᵀσ = q̈_r ∘ σ`.
-struct PointMasses;
-impl SlotineLiRegressor<4> for PointMasses {
-    fn n_params(&self) -> usize {
-        4
-    }
-    fn torque_and_gradient(
-        &mut self,
-        _q: &SVector<f64, 4>,
-        _dq: &SVector<f64, 4>,
-        _dq_r: &SVector<f64, 4>,
-        ddq_r: &SVector<f64, 4>,
-        params: &[f64],
-        sigma: &SVector<f64, 4>,
-        tau: &mut SVector<f64, 4>,
-        grad: &mut [f64],
-    ) -> Result<()> {
-        for i in 0..4 {
-            tau[i] = ddq_r[i] * params[i];
-            grad[i] = ddq_r[i] * sigma[i];
-        }
-        Ok(())
-    }
-}
+use super::tests::PointMasses;
 
 fn gains() -> LeiteGains {
     LeiteGains {
