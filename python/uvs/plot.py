@@ -120,17 +120,32 @@ def plot_logs(
         ax.legend(fontsize=8)
         save(fig, "image_trajectory")
 
-    # errors
+    # errors: the norm, and for one image point its components (Wang & Liu's Fig. 3b)
     has_area = "area_error" in arr and np.any(arr["area_error"] != 0)
-    fig, axes = plt.subplots(2 if has_area else 1, 1, sharex=True, figsize=(6.5, 4.5))
+    one_point = (
+        not joint_space
+        and "features" in arr
+        and "desired" in arr
+        and arr["features"].reshape(len(t), -1).shape[1] == 2
+    )
+    rows = 1 + int(has_area) + int(one_point)
+    fig, axes = plt.subplots(rows, 1, sharex=True, figsize=(6.5, 2.2 + 1.6 * rows))
     axes = np.atleast_1d(axes)
     axes[0].plot(t, arr["error_px"], lw=1.0)
     ylabel = "joint error ‖q_d − q‖ (rad)" if joint_space else "image error (px)"
     axes[0].set(ylabel=ylabel, title=f"{prefix}tracking errors")
     axes[0].set_yscale("log" if np.all(arr["error_px"] > 0) else "linear")
+    row = 1
     if has_area:
-        axes[1].plot(t, 100 * arr["area_error"], lw=1.0)
-        axes[1].set(ylabel="area error (%)")
+        axes[row].plot(t, 100 * arr["area_error"], lw=1.0)
+        axes[row].set(ylabel="area error (%)")
+        row += 1
+    if one_point:
+        e = arr["features"].reshape(len(t), 2) - arr["desired"].reshape(len(t), 2)
+        axes[row].plot(t, e[:, 0], lw=1.0, label="u − u_d")
+        axes[row].plot(t, e[:, 1], lw=1.0, label="v − v_d")
+        axes[row].set(ylabel="error (px)")
+        axes[row].legend(fontsize=8)
     axes[-1].set(xlabel="t (s)")
     save(fig, "errors")
 

@@ -53,7 +53,8 @@ fn setup(k: usize, n: usize) -> Setup {
             b1: Vector2::new(1e-4, 1e-4),
             b2: Theta::repeat(1e-6),
         },
-        potential: PotentialParams::relative_to(potential::singularity_measure(&theta0)).unwrap(),
+        potential: PotentialParams::relative_to(potential::singularity_measure(&theta0), 0.5)
+            .unwrap(),
         pinv: PinvConfig::default(),
         qddot_r_tau: 0.005,
         law: AdaptiveLaw::Implementable,

@@ -13,10 +13,11 @@ fn load(name: &str) -> (Scenario, String) {
     let text =
         std::fs::read_to_string(root().join(format!("python/uvs/scenarios/{name}.toml"))).unwrap();
     let s = Scenario::from_toml(&text).unwrap();
-    let file = if s.robot.urdf_name() == "gen3-seed" {
-        "gen3_seed.urdf"
-    } else {
-        "gen3.urdf"
+    let file = match s.robot.urdf_name() {
+        "gen3-seed" => "gen3_seed.urdf",
+        "arm3" => "arm3.urdf",
+        "arm3-paper" => "arm3_paper.urdf",
+        _ => "gen3.urdf",
     };
     let urdf = std::fs::read_to_string(root().join("python/uvs/robots/data").join(file)).unwrap();
     (s, urdf)
@@ -257,4 +258,86 @@ fn builtin_metrics_match_the_pre_refactor_values() {
             m.max_abs_torque
         );
     }
+}
+
+/// `p(θ̂) = det(M̂₁:₃,₁:₃)` of a logged estimate row (m11..m13, m21..m23, m31..m33).
+fn p_of(t: &[f64]) -> f64 {
+    let m = nalgebra::Matrix3::new(t[0], t[1], t[2], t[4], t[5], t[6], t[8], t[9], t[10]);
+    m.determinant()
+}
+
+/// Issue 11, item 3: the barrier scenario. The estimate approaches rank < 3; the barrier (26) and
+/// the rank guard (R11) keep `|p(θ̂)| ≥ ε − φ` with the sign of p(θ̂(0)) at every logged step,
+/// the barrier is active, and tracking converges. The same run without the guard lets p fall
+/// through the barrier and fails: the test discriminates.
+#[test]
+fn wang_liu_barrier_keeps_the_estimate_full_rank_and_tracks() {
+    let (s, urdf) = load("wang-liu-barrier");
+    let out = run(&s, &urdf, None).unwrap();
+    let m = &out.metrics;
+    eprintln!("wang-liu-barrier: {m:?}");
+    assert!(m.success && m.rms_px_last < 1.0, "{m:?}");
+    assert!(m.events.barrier_steps > 100, "{:?}", m.events);
+    let est = out.channel("estimates").unwrap();
+    let rows: Vec<&[f64]> = est.data.chunks(est.width).collect();
+    let p0 = p_of(rows[0]);
+    // ε = ½|p0|, φ = ε/4 (`PotentialParams::relative_to` with the default barrier_ratio).
+    let floor = 0.5 * p0.abs() * 0.75;
+    let ratio = |r: &[f64]| p_of(r) * p0.signum() / floor;
+    let lowest = rows.iter().map(|r| ratio(r)).fold(f64::INFINITY, f64::min);
+    assert!(lowest >= 1.0 - 1e-9, "p(θ̂)/(ε − φ) fell to {lowest}");
+    assert!(lowest < 1.2, "the barrier was never approached: {lowest}");
+
+    // The K2 condition (44), corrected (WL-E17), is checked at construction: the scenario's
+    // K2 = 2e-5 passes (the run above); the seed-sized 1e-6 is refused, naming the bound.
+    assert_eq!(s.controller["k2_check"].as_bool(), Some(true));
+    let mut low = s.clone();
+    low.controller.insert("k2".into(), toml::Value::Float(1e-6));
+    let err = match run(&low, &urdf, None) {
+        Err(e) => e.to_string(),
+        Ok(o) => o.metrics.error.clone(),
+    };
+    assert!(err.contains("below the bound of eq. (44)"), "{err}");
+
+    let mut s2 = s.clone();
+    s2.controller
+        .insert("rank_guard".into(), toml::Value::Boolean(false));
+    let out2 = run(&s2, &urdf, None).unwrap();
+    let est2 = out2.channel("estimates").unwrap();
+    let lowest2 = est2
+        .data
+        .chunks(est2.width)
+        .map(ratio)
+        .fold(f64::INFINITY, f64::min);
+    assert!(
+        lowest2 < 0.5,
+        "without the guard p(θ̂)/(ε − φ) stayed at {lowest2}"
+    );
+    assert!(!out2.metrics.success, "{:?}", out2.metrics);
+}
+
+/// Issue 11, item 4: the published experiment (Wang & Liu §IV) on the Rust plant: the paper's
+/// intrinsics, initial estimates, 13-ms sampling and circle; converges noise-free and at 0.5 px.
+#[test]
+fn wang_liu_paper_converges_from_the_papers_initial_estimate() {
+    let (s, urdf) = load("wang-liu-paper");
+    assert_eq!(s.dt, 0.013);
+    let out = run(&s, &urdf, None).unwrap();
+    let m = &out.metrics;
+    eprintln!("wang-liu-paper: {m:?}");
+    assert!(m.success && m.rms_px_last < 0.5, "{m:?}");
+    // The run starts from the paper's M̂ (m34 = 0.15 fixed): a_u = 2000, u0 = 300 px in row 1.
+    let est = out.channel("estimates").unwrap();
+    let first = &est.data[..est.width];
+    let paper = [
+        2000.0, 300.0, 0.0, 1245.0, 0.0, 300.0, -2000.0, -155.0, 0.0, 1.0, 0.0,
+    ];
+    for (a, b) in first.iter().zip(paper) {
+        assert!((a - b).abs() <= 0.02 * 2000.0, "{first:?}");
+    }
+    let mut noisy = s.clone();
+    noisy.camera.noise_px = 0.5;
+    let m = run(&noisy, &urdf, None).unwrap().metrics;
+    eprintln!("wang-liu-paper, 0.5 px: {m:?}");
+    assert!(m.success && m.rms_px_last < 1.0, "{m:?}");
 }

@@ -106,8 +106,11 @@ fn controller_step_and_kernels_allocate_nothing() {
                 b1: Vector2::new(1e-4, 1e-4),
                 b2: Theta::repeat(1e-6),
             },
-            potential: PotentialParams::relative_to(10.0 * potential::singularity_measure(&theta0))
-                .unwrap(),
+            potential: PotentialParams::relative_to(
+                10.0 * potential::singularity_measure(&theta0),
+                0.5,
+            )
+            .unwrap(),
             pinv: PinvConfig::default(),
             qddot_r_tau: 0.005,
             law: AdaptiveLaw::Implementable,

@@ -2,7 +2,8 @@
 
 * :func:`resolve_urdf` — the file of a scenario's ``robot.urdf``: a built-in name (``"gen3"``,
   ``"gen3-seed"``, ``"iiwa"`` — the KUKA LBR iiwa shipped with PyBullet's ``pybullet_data`` —,
-  ``"arm3"`` — the 3-DoF arm of the Wang & Liu experiment) or a path.
+  ``"arm3"`` — the 3-DoF arm of the Wang & Liu experiment, ``"arm3-paper"`` — arm3 on a mount in
+  the frame of the paper's camera estimate) or a path.
 * :func:`lab_urdf` — the URDF the PyBullet lab loads for a scenario's ``[robot]``: the scenario's
   locked joints become ``fixed`` joints with their angle (or offset) baked into the origin, so the
   engine holds them exactly as the Rust model does, and, for arms other than the Gen3 (whose
@@ -33,6 +34,7 @@ _BUILTIN_FILES = {
     "gen3": DATA_DIR / "gen3.urdf",
     "gen3-seed": DATA_DIR / "gen3_seed.urdf",
     "arm3": DATA_DIR / "arm3.urdf",
+    "arm3-paper": DATA_DIR / "arm3_paper.urdf",
 }
 
 

@@ -44,7 +44,7 @@ RMS_SUCCESS_PX = 1.0
 EVENT_NAMES = (
     "frames_accepted", "frames_stale", "frames_future", "frames_outlier", "frames_invalid",
     "vision_lost", "hold_steps", "regularised_steps", "projection_steps",
-    "adaptation_frozen_steps", "joint_samples_rejected", "joint_limit_steps",
+    "adaptation_frozen_steps", "joint_samples_rejected", "joint_limit_steps", "barrier_steps",
 )  # fmt: skip
 
 #: Columns that depend on the machine's timing, not on the draw (excluded from determinism).

@@ -236,11 +236,14 @@ pub struct Events {
     pub joint_samples_rejected: u64,
     /// Control periods in which the joint-limit shield changed a torque.
     pub joint_limit_steps: u64,
+    /// Control periods in which the rank barrier (Wang & Liu eq. (26)) was active:
+    /// `|p(θ̂)| ≤ ε`, so `∂U/∂θ̂ ≠ 0` pushed the estimate away from rank < 3.
+    pub barrier_steps: u64,
 }
 
 impl Events {
     /// Field names, in the order of [`Events::values`].
-    pub const NAMES: [&'static str; 12] = [
+    pub const NAMES: [&'static str; 13] = [
         "frames_accepted",
         "frames_stale",
         "frames_future",
@@ -253,10 +256,11 @@ impl Events {
         "adaptation_frozen_steps",
         "joint_samples_rejected",
         "joint_limit_steps",
+        "barrier_steps",
     ];
 
     /// The counts, in the order of [`Events::NAMES`].
-    pub fn values(&self) -> [u64; 12] {
+    pub fn values(&self) -> [u64; 13] {
         [
             self.frames_accepted,
             self.frames_stale,
@@ -270,6 +274,7 @@ impl Events {
             self.adaptation_frozen_steps,
             self.joint_samples_rejected,
             self.joint_limit_steps,
+            self.barrier_steps,
         ]
     }
 
@@ -288,6 +293,7 @@ impl Events {
             adaptation_frozen_steps: self.adaptation_frozen_steps + o.adaptation_frozen_steps,
             joint_samples_rejected: self.joint_samples_rejected + o.joint_samples_rejected,
             joint_limit_steps: self.joint_limit_steps + o.joint_limit_steps,
+            barrier_steps: self.barrier_steps + o.barrier_steps,
         }
     }
 }

@@ -27,7 +27,9 @@ use super::kernels::{
     reference_image_velocity, regressor_w,
 };
 use super::pinv::{Pinv, PinvConfig};
-use super::potential::{potential_gradient, singularity_measure, PotentialParams};
+use super::potential::{
+    potential_gradient, singularity_measure, singularity_measure_gradient, PotentialParams,
+};
 use super::{Dims, ImageVector, JointVector, PointJacobian, QMatrix, Theta, K_MAX, N_THETA};
 use crate::error::{check_finite, check_len, Result, UvsError};
 
@@ -83,6 +85,8 @@ pub struct RobustParams {
     /// depth-independent interaction matrix, so a small ratio lets the filter explain an image
     /// offset by an offset first instead of by turning the Jacobian (1 = the plain Γ prior).
     pub offset_prior_ratio: f64,
+    /// Keep θ̂ out of the barrier's inner branch across discrete steps ([`rank_guard`], R11).
+    pub rank_guard: bool,
 }
 
 impl Default for RobustParams {
@@ -97,6 +101,7 @@ impl Default for RobustParams {
             memory_s: 10.0,
             prior_frames: 10.0,
             offset_prior_ratio: 0.01,
+            rank_guard: true,
         }
     }
 }
@@ -306,6 +311,8 @@ pub struct LawEvents {
     /// Periods with the adaptation frozen (every point inside its dead zone, or a non-finite
     /// update discarded).
     pub adaptation_frozen_steps: u64,
+    /// Periods in which the rank barrier of eq. (26) was active (`∂U/∂θ̂ ≠ 0`).
+    pub barrier_steps: u64,
 }
 
 /// Robust law, velocity-prediction error of one point (`docs/theory.md`, R6):
@@ -338,6 +345,59 @@ pub fn dead_zone(e: &Vector2<f64>, d: f64) -> Vector2<f64> {
     } else {
         e * (1.0 - d / r)
     }
+}
+
+/// Robust law, rank guard (`docs/theory.md`, "The robust law", R11): keeps the estimate in
+/// `P = {θ : sign p(θ) = s₀, |p(θ)| ≥ ε − φ}`, the set where the barrier of eq. (26) has not
+/// reached its steep inner branch (p of [`singularity_measure`], `s₀` the sign of p(θ̂(0))).
+/// A discrete step can jump across the barrier, which in continuous time would repel it (p
+/// crossing zero means a rank-deficient M̂ on the way). A step `Δ = θ_new − θ_old` that leaves
+/// `P` from inside is first made tangent to the level set of p: with `a = s₀∂p/∂θ̂` at `θ_old`,
+/// its component against `a` is removed in the metric N of `V_θ = ½ΔθᵀNΔθ` (Γ, or the
+/// information filter's M, R9), `Δ ← Δ − N⁻¹a (aᵀΔ)/(aᵀN⁻¹a)` (the N-projection onto the
+/// half-space `aᵀΔ ≥ 0`; `n_inv` applies N⁻¹), so the estimate slides along the barrier instead
+/// of stopping at it; then it backtracks, `θ_old + αΔ`, `α = 1, ½, ¼, …` (at most 30 halvings),
+/// to the first point in `P`, and keeps `θ_old` if none is. Whenever the truth θ* satisfies
+/// `aᵀ(θ* − θ_old) ≥ 0` (it lies beyond the tangent plane, as when `|p(θ*)| > |p(θ_old)|` and
+/// p is near-linear between them), the half-space projection does not increase `‖θ − θ*‖_N`,
+/// and backtracking along a segment never raises a convex `V_θ` above its larger end.
+/// Returns the guarded θ and whether the step was changed; `θ_old` outside `P` (no barrier
+/// yet) passes the step unchanged.
+pub fn rank_guard(
+    old: &Theta,
+    new: &Theta,
+    params: &PotentialParams,
+    sign0: f64,
+    n_inv: impl Fn(&Theta) -> Option<Theta>,
+) -> (Theta, bool) {
+    let floor = params.epsilon() - params.phi();
+    let inside = |t: &Theta| {
+        let p = singularity_measure(t);
+        p.is_finite() && p * sign0 > 0.0 && p.abs() >= floor
+    };
+    if inside(new) || !inside(old) {
+        return (*new, false);
+    }
+    let mut step = new - old;
+    let a = singularity_measure_gradient(old) * sign0;
+    let along = a.dot(&step);
+    if along < 0.0 {
+        if let Some(na) = n_inv(&a) {
+            let den = a.dot(&na);
+            if den.is_finite() && den > 0.0 {
+                step -= na * (along / den);
+            }
+        }
+    }
+    let mut alpha = 1.0;
+    for _ in 0..31 {
+        let t = old + step * alpha;
+        if inside(&t) {
+            return (t, true);
+        }
+        alpha *= 0.5;
+    }
+    (*old, true)
 }
 
 /// Robust law, projection onto Ω (`docs/theory.md`, "The robust law", R2), in the Γ-metric
@@ -869,6 +929,7 @@ impl WangLiu {
         }
 
         let qddot_r = shared_terms(&self.model, d, &th, dt, dims);
+        self.events.barrier_steps += u64::from(d.grad_u_norm > 0.0);
 
         // Eq. (32).
         let w = d.r.pinv.apply_projector(&d.r.q_hat, &(d.r.h_hat * g.k3));
@@ -1008,6 +1069,7 @@ impl WangLiu {
             all_dead = true;
         }
         let qddot_r = shared_terms(&self.model, d, &th, dt, dims);
+        self.events.barrier_steps += u64::from(d.grad_u_norm > 0.0);
         let mut y_h = Theta::zeros();
         let mut l_t_sq = Theta::zeros();
         if self.robust.printed_terms && !regularised {
@@ -1071,6 +1133,19 @@ impl WangLiu {
                 proj = p;
                 moved
             };
+            let sign0 = singularity_measure(&self.theta0).signum();
+            let (proj, cut) = if !self.robust.rank_guard {
+                (proj, false)
+            } else {
+                rank_guard(&self.theta_hat, &proj, &self.model.potential, sign0, |a| {
+                    if self.info.eps > 0.0 {
+                        self.info.solve(a)
+                    } else {
+                        Some(a.component_div(&g.gamma))
+                    }
+                })
+            };
+            self.events.barrier_steps += u64::from(cut && d.grad_u_norm == 0.0);
             self.events.regularised_steps += u64::from(regularised);
             self.events.projection_steps += u64::from(moved);
             self.events.adaptation_frozen_steps += u64::from(all_dead && d.grad_u_norm == 0.0);
@@ -1096,6 +1171,15 @@ impl WangLiu {
             self.z_min,
             4,
         );
+        let sign0 = singularity_measure(&self.theta0).signum();
+        let (proj, cut) = if !self.robust.rank_guard {
+            (proj, false)
+        } else {
+            rank_guard(&self.theta_hat, &proj, &self.model.potential, sign0, |a| {
+                Some(a.component_div(&g.gamma))
+            })
+        };
+        self.events.barrier_steps += u64::from(cut && d.grad_u_norm == 0.0);
         self.events.regularised_steps += u64::from(regularised);
         self.events.projection_steps += u64::from(moved);
         self.events.adaptation_frozen_steps += u64::from(all_dead && d.grad_u_norm == 0.0);

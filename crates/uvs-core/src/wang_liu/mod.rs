@@ -38,8 +38,9 @@ mod value_tests;
 
 pub use controller::{
     dead_zone, nominal_references, nominal_references_floored, null_space_projection, prior_metric,
-    project_theta, velocity_prediction_error, AdaptiveLaw, InformationFilter, LawEvents,
-    NominalReferences, RobustParams, StepInput, WangLiu, WangLiuData, WangLiuGains, WangLiuModel,
+    project_theta, rank_guard, velocity_prediction_error, AdaptiveLaw, InformationFilter,
+    LawEvents, NominalReferences, RobustParams, StepInput, WangLiu, WangLiuData, WangLiuGains,
+    WangLiuModel,
 };
 pub use kernels::*;
 pub use pinv::{Pinv, PinvConfig};

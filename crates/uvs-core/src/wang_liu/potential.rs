@@ -65,10 +65,17 @@ impl PotentialParams {
         })
     }
 
-    /// Convenience: ε = ½|p_ref|, φ = ε/4, η = 1/(ε − φ)², γ = 1 — the barrier acts only when
-    /// `|p(θ̂)|` has fallen below half of a reference value (e.g. `p(θ̂(0))`).
-    pub fn relative_to(p_ref: f64) -> Result<Self> {
-        let eps = 0.5 * p_ref.abs();
+    /// Convenience: ε = r|p_ref|, φ = ε/4, η = 1/(ε − φ)², γ = 1 — the barrier acts only when
+    /// `|p(θ̂)|` has fallen below the fraction `r` (0 < r < 1; the built-ins use ½) of a
+    /// reference value (e.g. `p(θ̂(0))`).
+    pub fn relative_to(p_ref: f64, r: f64) -> Result<Self> {
+        if !(r.is_finite() && r > 0.0 && r < 1.0) {
+            return Err(UvsError::Domain {
+                arg: "barrier_ratio",
+                reason: "must be in (0, 1)",
+            });
+        }
+        let eps = r * p_ref.abs();
         let phi = 0.25 * eps;
         Self::new(1.0 / ((eps - phi) * (eps - phi)), 1.0, eps, phi)
     }

@@ -129,8 +129,11 @@ fn robust_rate_is_a_descent_direction_of_the_camera_term() {
                 b1: Vector2::new(rng.uniform(0.1, 2.0), rng.uniform(0.1, 2.0)),
                 b2: Theta::zeros(),
             },
-            potential: PotentialParams::relative_to(potential::singularity_measure(&s.theta_hat))
-                .unwrap(),
+            potential: PotentialParams::relative_to(
+                potential::singularity_measure(&s.theta_hat),
+                0.5,
+            )
+            .unwrap(),
             pinv: PinvConfig {
                 singular_tol: 0.0,
                 ..PinvConfig::default()
@@ -224,7 +227,7 @@ fn robust_law_regularises_instead_of_erroring() {
             b1: Vector2::zeros(),
             b2: Theta::zeros(),
         },
-        potential: PotentialParams::relative_to(1.0).unwrap(),
+        potential: PotentialParams::relative_to(1.0, 0.5).unwrap(),
         pinv: PinvConfig {
             singular_tol: 0.0,
             ..PinvConfig::default()
@@ -648,5 +651,103 @@ fn offset_prior_explains_an_image_offset_by_the_offset_parameters() {
             off_plain > 0.3 * off0,
             "plain prior removed the offset: {off_plain} of {off0}"
         );
+    }
+}
+
+/// R11: a camera-like θ (`M = K[R|t]`, p = f_u f_v > 0) and a random diagonal metric.
+fn guard_case(rng: &mut Rng) -> (Theta, Theta, PotentialParams) {
+    let r = nalgebra::Rotation3::from_euler_angles(
+        rng.uniform(-0.5, 0.5),
+        rng.uniform(-0.5, 0.5),
+        rng.uniform(-3.0, 3.0),
+    );
+    let f = rng.uniform(300.0, 2000.0);
+    let k = nalgebra::Matrix3::new(
+        f,
+        0.0,
+        320.0,
+        0.0,
+        f * rng.uniform(0.9, 1.1),
+        240.0,
+        0.0,
+        0.0,
+        1.0,
+    );
+    let mut rt = nalgebra::Matrix3x4::zeros();
+    rt.fixed_columns_mut::<3>(0).copy_from(r.matrix());
+    rt.set_column(3, &Vector3::new(0.1, -0.2, rng.uniform(0.5, 2.0)));
+    let theta = theta_from_m(&(k * rt));
+    let gamma = Theta::from_fn(|_, _| 10f64.powf(rng.uniform(-6.0, -2.0)));
+    let pp = PotentialParams::relative_to(potential::singularity_measure(&theta), 0.5).unwrap();
+    (theta, gamma, pp)
+}
+
+/// R11: a step that stays in P passes unchanged; from outside P the guard does not act; a step
+/// that crosses p = 0 ends in P (sign kept, |p| ≥ ε − φ), and for a truth beyond the tangent
+/// plane the guarded point's V_θ = ½‖θ − θ*‖²_Γ is at most the larger of its two ends.
+#[test]
+fn rank_guard_keeps_the_estimate_in_p_without_raising_v() {
+    let mut rng = Rng(0x5eed_0011);
+    let mut cut_steps = 0;
+    for _ in 0..300 {
+        let (old, gamma, pp) = guard_case(&mut rng);
+        let p_old = potential::singularity_measure(&old);
+        let floor = pp.epsilon() - pp.phi();
+        let n_inv = |a: &Theta| Some(a.component_div(&gamma));
+        // Inside: a small step is returned unchanged.
+        let small = old + Theta::from_fn(|_, _| rng.uniform(-1e-6, 1e-6)).component_mul(&old);
+        assert_eq!(rank_guard(&old, &small, &pp, 1.0, n_inv), (small, false));
+        // A step that scales the first row of M̂ by −c (so p by −c): cut, and the result is
+        // in P.
+        let mut new = old;
+        let c = rng.uniform(0.2, 2.0);
+        for j in 0..3 {
+            new[j] = -c * old[j];
+        }
+        new[5] *= rng.uniform(0.5, 1.5);
+        let (g, cut) = rank_guard(&old, &new, &pp, 1.0, n_inv);
+        assert!(cut);
+        let pg = potential::singularity_measure(&g);
+        assert!(
+            pg > 0.0 && pg >= floor * (1.0 - 1e-12),
+            "p {pg} floor {floor} p_old {p_old}"
+        );
+        // From outside P (θ_old below the floor) the guard passes the step.
+        let mut low = old;
+        low[0] *= 0.1;
+        low[1] *= 0.1;
+        low[2] *= 0.1;
+        assert_eq!(rank_guard(&low, &new, &pp, 1.0, n_inv), (new, false));
+        // The truth: a larger |p| beyond the tangent plane at θ_old.
+        let a = potential::singularity_measure_gradient(&old);
+        let mut star = old * rng.uniform(1.0, 1.3);
+        star[3] = old[3];
+        star[7] = old[7];
+        if a.dot(&(star - old)) < 0.0 {
+            continue;
+        }
+        let v = |t: &Theta| 0.5 * (t - star).component_mul(&gamma).dot(&(t - star));
+        assert!(
+            v(&g) <= v(&old).max(v(&new)) * (1.0 + 1e-12),
+            "V {} > max({}, {})",
+            v(&g),
+            v(&old),
+            v(&new)
+        );
+        cut_steps += 1;
+    }
+    assert!(cut_steps > 100, "{cut_steps}");
+}
+
+/// `barrier_ratio`: ε = r|p_ref|, φ = ε/4; r outside (0, 1) is refused.
+#[test]
+fn barrier_ratio_sets_epsilon_relative_to_the_reference() {
+    for (p, r) in [(2.0e6, 0.5), (-3.0, 0.9), (7.0, 0.05)] {
+        let pp = PotentialParams::relative_to(p, r).unwrap();
+        assert!((pp.epsilon() - r * f64::abs(p)).abs() <= 1e-12 * f64::abs(p));
+        assert!((pp.phi() - 0.25 * pp.epsilon()).abs() <= 1e-12 * f64::abs(p));
+    }
+    for r in [0.0, 1.0, -0.5, f64::NAN] {
+        assert!(PotentialParams::relative_to(1.0, r).is_err());
     }
 }

@@ -113,6 +113,9 @@ pub struct WangLiuConfig {
     /// Robust law: prior of the image-offset parameters m14, m24 relative to Γ (R9a).
     #[serde(default = "default_offset_prior_ratio")]
     pub offset_prior_ratio: f64,
+    /// Robust law: keep θ̂ out of the rank barrier's inner branch across steps (R11).
+    #[serde(default = "default_true")]
+    pub rank_guard: bool,
     /// Robust law: discount ξ of the smoother α–β–γ tracker whose velocities feed the
     /// velocity-prediction term.
     #[serde(default = "default_adapt_xi")]
@@ -137,6 +140,28 @@ pub struct WangLiuConfig {
     /// Gain of the joint-centring null-space task (redundant arms only; 0 disables it).
     #[serde(default = "default_null_gain")]
     pub null_space_gain: f64,
+    /// ε of the rank barrier, eqs. (26)–(27), as a fraction of `|p(θ̂(0))|` (0 < r < 1; φ = ε/4,
+    /// see [`PotentialParams::relative_to`]).
+    #[serde(default = "default_barrier_ratio")]
+    pub barrier_ratio: f64,
+    /// Refuse to build when K2 is below the corrected bound of eq. (44) (erratum WL-E17),
+    /// `σξ√(2V(0)/γ_min)` with σ = `k2_sigma`, V(0) of eq. (38) at the start (the arm at rest,
+    /// `s_q = 0`, Δθ in the Γ-metric) — [`check_k2`].
+    #[serde(default)]
+    pub k2_check: bool,
+    #[serde(default = "default_k2_sigma")]
+    pub k2_sigma: f64,
+}
+
+fn default_k2_sigma() -> f64 {
+    1.1
+}
+
+fn default_true() -> bool {
+    true
+}
+fn default_barrier_ratio() -> f64 {
+    0.5
 }
 
 fn default_memory_s() -> f64 {
@@ -156,6 +181,12 @@ fn validate(c: &WangLiuConfig) -> Result<()> {
     }
     if !matches!(c.law.as_str(), "robust" | "implementable" | "printed") {
         return bad("law must be \"robust\", \"implementable\" or \"printed\"");
+    }
+    if !(c.k2_sigma.is_finite() && c.k2_sigma > 1.0) {
+        return bad("k2_sigma must be greater than 1");
+    }
+    if !(c.barrier_ratio.is_finite() && c.barrier_ratio > 0.0 && c.barrier_ratio < 1.0) {
+        return bad("barrier_ratio must be in (0, 1)");
     }
     if !(c.hold_gain.is_finite() && c.hold_gain >= 0.0) {
         return bad("hold_gain must be non-negative");
@@ -190,6 +221,7 @@ fn robust_params(c: &WangLiuConfig) -> RobustParams {
         memory_s: c.memory_s,
         prior_frames: c.prior_frames,
         offset_prior_ratio: c.offset_prior_ratio,
+        rank_guard: c.rank_guard,
     }
 }
 
@@ -330,7 +362,7 @@ fn build(ctx: &BuildContext<'_>, table: &toml::Table) -> Result<Box<dyn Servo>> 
             b1: Vector2::repeat(g.b1),
             b2: Theta::repeat(g.b2),
         },
-        potential: PotentialParams::relative_to(singularity_measure(&theta0))?,
+        potential: PotentialParams::relative_to(singularity_measure(&theta0), g.barrier_ratio)?,
         pinv,
         qddot_r_tau: g.qddot_r_tau,
         law,
@@ -369,15 +401,51 @@ fn build(ctx: &BuildContext<'_>, table: &toml::Table) -> Result<Box<dyn Servo>> 
             k,
         )?);
     }
+    let phi_true = ctx.model.parameters().to_vec();
+    if g.k2_check {
+        check_k2(&mut ctl, ctx.q0, &theta_true, &phi_true, g.k2_sigma)?;
+    }
     Ok(Box::new(WangLiuServo {
         ctl,
         theta_true,
-        phi_true: ctx.model.parameters().to_vec(),
+        phi_true,
         refs: PointReference::new(ctx.desired, k),
         n,
         q: [0.0; crate::wang_liu::N_MAX],
         tel: Telemetry::default(),
     }))
+}
+
+/// Wang & Liu eq. (44), corrected (erratum WL-E17), checked when a scenario is built:
+/// `K2 ≥ σξ√(2V(0)/γ_min)` ([`crate::wang_liu::potential::k2_lower_bound`]) with V(0) of
+/// eq. (38) before the first step — the arm at rest (`s_q = 0`), `½ΔθᵀΓΔθ + ½ΔφᵀK4Δφ` against
+/// the simulation's truth. The condition makes the potential term of (43) non-positive on the
+/// whole sublevel set `V ≤ V(0)`; it is exact for `law = "implementable"` (whose V̇ is (43)) and a
+/// condition at t = 0 only for the robust law, whose camera term changes metric at the first
+/// frame (R9). Returns the bound; a K2 below it is a [`UvsError::Model`] naming both numbers.
+pub fn check_k2(
+    ctl: &mut WangLiuController,
+    q0: &[f64],
+    theta_true: &Theta,
+    phi_true: &[f64],
+    sigma: f64,
+) -> Result<f64> {
+    let dtheta = ctl.kinematic().theta_hat() - theta_true;
+    let g = &ctl.kinematic().model().gains;
+    let (gamma, b2, k2) = (g.gamma, g.b2, g.k2);
+    ctl.lyapunov(q0, theta_true, phi_true)?;
+    let v_dyn = ctl.lyapunov_terms()[2];
+    let v_cam = 0.5 * dtheta.component_mul(&gamma).dot(&dtheta);
+    let bound = crate::wang_liu::potential::k2_lower_bound(v_cam + v_dyn, &gamma, &b2, sigma)?;
+    if k2 < bound {
+        return Err(UvsError::Model(format!(
+            "scenario: controller.k2 = {k2:e} is below the bound of eq. (44) (corrected, \
+             WL-E17): K2 >= sigma*xi*sqrt(2V(0)/gamma_min) = {bound:e} (V(0) = {:e}, sigma = \
+             {sigma}); raise k2 or set k2_check = false",
+            v_cam + v_dyn
+        )));
+    }
+    Ok(bound)
 }
 
 /// [`WangLiuController`] behind [`Servo`], with the truth its telemetry compares against.
@@ -502,6 +570,10 @@ mod tests {
             ("gate_sigmas", Float(0.0)),
             ("null_space_gain", Float(0.0)),
             ("k1", Array(vec![Float(1.0); 7])),
+            ("barrier_ratio", Float(0.95)),
+            ("k2_check", toml::Value::Boolean(true)),
+            ("k2_sigma", Float(1.5)),
+            ("rank_guard", toml::Value::Boolean(false)),
         ] {
             assert!(with(k, v.clone()).is_ok(), "{k} = {v} refused");
         }
@@ -509,6 +581,11 @@ mod tests {
             ("points", Integer(2)),
             ("points", Integer(0)),
             ("law", S("gradient".into())),
+            ("barrier_ratio", Float(0.0)),
+            ("barrier_ratio", Float(1.0)),
+            ("barrier_ratio", Float(f64::NAN)),
+            ("k2_sigma", Float(1.0)),
+            ("k2_sigma", Float(f64::INFINITY)),
             ("hold_gain", Float(-0.1)),
             ("hold_gain", Float(f64::NAN)),
             ("gate_px", Float(0.0)),

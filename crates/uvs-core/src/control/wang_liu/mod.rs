@@ -164,13 +164,14 @@ impl WangLiuController {
         Ok(())
     }
     /// What the controller handled without stopping: its own counts (frames, hold) and the
-    /// kinematic law's (regularised, projection, frozen adaptation).
+    /// kinematic law's (regularised, projection, frozen adaptation, barrier).
     pub fn events(&self) -> Events {
         let l = self.wl.events();
         let mut e = self.events;
         e.regularised_steps += l.regularised_steps;
         e.projection_steps += l.projection_steps;
         e.adaptation_frozen_steps += l.adaptation_frozen_steps;
+        e.barrier_steps += l.barrier_steps;
         e
     }
     /// The terms of V (38) at the last [`Self::lyapunov`] call: `[½s_qᵀH s_q, ½ΔθᵀΓΔθ,
