@@ -172,6 +172,17 @@ def test_wang_liu_circle_tracks_through_the_rendered_camera():
     assert m["frames_lost"] == 0
 
 
+def test_wang_liu_paper_tracks_through_the_rendered_camera():
+    """The published experiment (issue 11): the paper's camera, initial estimate and 13-ms
+    sampling on arm3 in PyBullet, rendered camera and ArUco detection; converged within 20 s
+    (docs/lab.md: 0.325 px over the last 12 s of 60 s)."""
+    sc = uvs.scenarios.load("wang-liu-paper")
+    assert sc["dt"] == 0.013
+    m = run_pybullet(sc, duration=20.0, progress=False)
+    assert m["success"] and m["rms_px_last"] < 1.0, m
+    assert m["frames_lost"] == 0 and m["steps"] == round(20.0 / 0.013)
+
+
 def test_recording_verifies_and_holds_the_dashboard(leite_run):
     m, rrd, _ = leite_run
     _verify(rrd)

@@ -341,3 +341,14 @@ fn wang_liu_paper_converges_from_the_papers_initial_estimate() {
     eprintln!("wang-liu-paper, 0.5 px: {m:?}");
     assert!(m.success && m.rms_px_last < 1.0, "{m:?}");
 }
+
+/// Issue 11 acceptance: the default law of `wang-liu-circle` tracks below 1 px at 0.5 px of
+/// pixel noise (noise-free < 0.5 px: `wang_liu_circle_tracks_and_beats_the_miscalibrated_baseline`).
+#[test]
+fn wang_liu_circle_tracks_at_half_a_pixel_of_noise() {
+    let (mut s, urdf) = load("wang-liu-circle");
+    s.camera.noise_px = 0.5;
+    let m = run(&s, &urdf, None).unwrap().metrics;
+    eprintln!("wang-liu-circle, 0.5 px: {m:?}");
+    assert!(m.success && m.rms_px_last < 1.0, "{m:?}");
+}
