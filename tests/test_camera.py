@@ -280,3 +280,88 @@ def test_stream_argument_errors(gen3_path):
             CameraStream(SPEC, w, worker="gpu")
         with pytest.raises(ValueError, match="workers"):
             CameraStream(SPEC, w, workers=0)
+
+
+# --- window rendering (issue 13): only the part of the image the scene can reach ----------------
+
+
+def _lab_scene(gen3_path):
+    """The Gen3 with its marker plus an extra box and sphere (visual-only bodies)."""
+    w = World(gen3_path, active_joints=GEN3_ACTIVE)
+    attach_marker(w)
+    box = w.add_box([0.05, 0.08, 0.03], [0.9, 0.2, 0.7], rgba=(0.2, 0.6, 0.3, 1))
+    ball = w.add_sphere(0.04, [0.8, -0.3, 0.9])
+    return w, box, ball
+
+
+def test_window_contains_every_drawn_pixel(gen3_path):
+    """The rectangle of the projected bounding boxes holds every pixel the renderer draws
+    (segmentation mask >= 0), with no margin, over random poses and moved extra bodies."""
+    rng = np.random.default_rng(13)
+    w, box, ball = _lab_scene(gen3_path)
+    with w:
+        cam = PinholeCamera(SPEC)
+        for k in range(12):
+            w.reset(np.asarray(Q_VIEW) + rng.normal(0.0, 0.4, 4))
+            w.set_body_pose(box, [0.9, 0.2 + 0.05 * k, 0.7], p.getQuaternionFromEuler([k, 0, 1]))
+            w.set_body_pose(ball, [0.8, -0.3, 0.9 - 0.03 * k])
+            _, seg = cam.render(w.client, segmentation=True)
+            x0, y0, x1, y1 = cam.window(w.visual_hull_points(), margin=0)
+            assert (x1 - x0) * cam.height == (y1 - y0) * cam.width  # the image's aspect ratio
+            ys, xs = np.nonzero(seg >= 0)
+            assert len(xs) > 500
+            assert x0 <= xs.min() and xs.max() < x1 and y0 <= ys.min() and ys.max() < y1
+
+
+def test_window_render_matches_the_whole_image(gen3_path):
+    """Along a motion of the arm, the window render is the whole-image render up to the
+    renderer's rounding: pixels differ by at most one grey level, except a few edge pixels, and
+    the detected corners agree to 0.05 px (the detector's error is ~0.3 px RMS)."""
+    from uvs.sim.camera import render_world
+    from uvs.sim.vision import MarkerDetector
+
+    det = MarkerDetector()
+    w, _, _ = _lab_scene(gen3_path)
+    with w:
+        cam = PinholeCamera(SPEC)
+        exact = found = 0
+        for k in range(40):
+            w.reset(np.asarray(Q_VIEW) + 0.15 * np.sin(0.3 * k + np.arange(4)))
+            full, win_none = render_world(cam, w, window=False)
+            part, win = render_world(cam, w)
+            assert win_none is None and win is not None and win != (0, 0, cam.width, cam.height)
+            diff = np.abs(part.astype(int) - full.astype(int)).max(axis=2)
+            assert np.count_nonzero(diff > 1) <= 4
+            exact += not diff.any()
+            a, b = det.detect(full), det.detect(part)
+            assert (a is None) == (b is None)
+            if a is not None:
+                found += 1
+                assert np.abs(a.corners - b.corners).max() < 0.05
+        assert found >= 30
+        assert exact >= 10  # many frames are bit-identical
+
+
+def test_window_edge_cases(gen3_path):
+    with World(gen3_path, active_joints=GEN3_ACTIVE) as w:
+        attach_marker(w)
+        w.reset(Q_VIEW)
+        cam = PinholeCamera(SPEC)
+        pts = w.visual_hull_points()
+        assert pts.shape[1] == 3 and len(pts) % 8 == 0
+        # a point behind the camera: the hull may cover any pixel, render everything
+        assert cam.window(np.vstack([pts, cam.position - cam.R_wc[:, 2]])) is None
+        # the scene entirely out of view: nothing to render, a white image (as rendered)
+        away = PinholeCamera(CameraSpec(position=(-3.0, 0.0, 0.5), look_at=(0.0, 3.0, 0.5)))
+        assert away.window(pts) == (0, 0, 0, 0)
+        np.testing.assert_array_equal(
+            away.render(w.client, window=(0, 0, 0, 0)), away.render(w.client)
+        )
+        # a body without a finite bound (a plane), even one added behind the World's back:
+        # no hull, and render_world renders the whole image
+        plane = p.createVisualShape(p.GEOM_PLANE, physicsClientId=w.client)
+        p.createMultiBody(0, -1, plane, [0, 0, -1], physicsClientId=w.client)
+        assert w.visual_hull_points() is None
+        from uvs.sim.camera import render_world
+
+        assert render_world(cam, w)[1] is None

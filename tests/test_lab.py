@@ -151,6 +151,91 @@ def test_detections_are_converted_to_the_scenario_image_frame():
         run.close()
 
 
+@pytest.mark.parametrize(
+    "name", ["leite-translation", "iiwa-ibvs", "arm3-wang-liu", "gen3-7dof-wang-liu"]
+)
+def test_render_window_holds_every_drawn_pixel_of_each_arm(name):
+    """Each arm's scene (primitives, the iiwa's OBJ meshes, the marker plate, the occluder
+    box): every pixel the renderer draws lies in `PinholeCamera.window` without margin."""
+    run = LabRun(uvs.scenarios.load(name), duration=0.1, occlude=[(0.0, 0.1)])
+    try:
+        w, cam = run.world, run.camera
+        rng = np.random.default_rng(5)
+        for k in range(4):
+            w.reset(run.q0 + rng.normal(0.0, 0.3, run.q0.shape))
+            pos = run._occluder_position() if k % 2 else run._parking
+            w.set_body_pose(run._occluder, pos)
+            _, seg = cam.render(w.client, segmentation=True)
+            win = cam.window(w.visual_hull_points(), margin=0)
+            assert win is not None
+            x0, y0, x1, y1 = win
+            ys, xs = np.nonzero(seg >= 0)
+            assert len(xs) > 100
+            assert x0 <= xs.min() and xs.max() < x1 and y0 <= ys.min() and ys.max() < y1
+    finally:
+        run.close()
+
+
+def _recording(update, frames: list):
+    """`CameraStream.update` that also appends the delivered frames to ``frames``."""
+
+    def recorded(t=None):
+        out = update(t)
+        frames.extend(out)
+        return out
+
+    return recorded
+
+
+def test_window_frames_match_whole_image_frames_along_a_run(monkeypatch):
+    """What the lab's speed rests on (issue 13), at every capture of a closed-loop run of
+    leite-translation: the window render is the whole-image render up to the tiny renderer's
+    rounding (one grey level, a few edge pixels), the marker is found in both, and the
+    corners agree within 0.05 px, with the window detection too (the rendered corners' own
+    error is ~0.3 px RMS). The frames are captured and delivered on the camera's clock, as
+    with whole-image rendering: same count, same instants."""
+    import uvs.sim.camera as camera_mod
+    from uvs.sim.vision import MarkerDetector
+
+    det = MarkerDetector()
+    seen = []
+    render_world = camera_mod.render_world
+
+    def both(camera, world, *, window=True):
+        full, _ = render_world(camera, world, window=False)
+        part, win = render_world(camera, world, window=True)
+        diff = np.abs(part.astype(int) - full.astype(int)).max(axis=2)
+        a, b, c = det.detect(full), det.detect(part), det.detect(part, roi=win)
+        assert a is not None and b is not None and c is not None
+        seen.append(
+            (
+                int(np.count_nonzero(diff > 1)),
+                not diff.any(),
+                float(np.abs(a.corners - b.corners).max()),
+                float(np.abs(a.corners - c.corners).max()),
+            )
+        )
+        return part, win
+
+    monkeypatch.setattr(camera_mod, "render_world", both)
+    sc = uvs.scenarios.load("leite-translation")
+    times = {}
+    for mode in ("window", "whole"):
+        run = LabRun(sc, duration=2.0, render_window=mode == "window")
+        frames: list = []
+        run.cam.update = _recording(run.cam.update, frames)
+        try:
+            m = run.run(progress=False)
+        finally:
+            run.close()
+        times[mode] = [(f.index, f.t_capture, f.t_deliver) for f in frames]
+        assert m["frames_lost"] == 0
+    assert times["window"] == times["whole"] and len(times["window"]) == 120
+    edge, exact, d_render, d_detect = (np.array(v) for v in zip(*seen, strict=True))
+    assert edge.max() <= 4 and exact.mean() > 0.5
+    assert d_render.max() < 0.05 and d_detect.max() < 0.05
+
+
 def test_leite_translation_tracks_through_the_rendered_camera(leite_run):
     m, _, mpath = leite_run
     assert m["rms_px_last"] < 1.5, m

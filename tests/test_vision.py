@@ -109,6 +109,24 @@ def test_corners_match_true_projection(lab):
     assert np.all(np.abs(E.reshape(-1, 2).mean(axis=0)) < 0.15)  # no bias: pixel convention
 
 
+def test_detection_in_a_region_of_interest_matches_the_whole_image(lab):
+    """``detect(img, roi=window)`` on a window render (background outside the window) finds the
+    same marker as the whole-image detection, corners within the sub-pixel refinement's
+    stopping accuracy (0.001 px); an empty region finds nothing."""
+    from uvs.sim.camera import render_world
+
+    w, marker, cam = lab
+    det = MarkerDetector(marker.marker_id, marker.dictionary)
+    for q in _poses(w, marker, cam, 10, seed=5):
+        w.reset(q)
+        rgb, win = render_world(cam, w)
+        assert win is not None and (win[2] - win[0]) < cam.width
+        a, b = det.detect(rgb), det.detect(rgb, roi=win)
+        assert a is not None and b is not None
+        assert np.abs(a.corners - b.corners).max() <= 1e-3
+    assert det.detect(rgb, roi=(0, 0, 0, 0)) is None
+
+
 def test_not_found_cases(lab):
     w, marker, cam = lab
     det = MarkerDetector(marker.marker_id, marker.dictionary)

@@ -177,6 +177,9 @@ class LabRun:
     arrays at the log rate, the channels and shapes of `uvs.run_rust`'s logs, see `uvs.results`).
     Ctrl-C (SIGINT) during `run` ends the loop at the current step: the metrics then
     cover the steps run (``interrupted`` True, ``steps`` the steps done).
+
+    ``worker``, ``render_window`` and ``detect_window`` are `uvs.sim.CameraStream`'s ``worker``,
+    ``window`` and ``detect_window`` (rendering and detection only where the scene can be).
     """
 
     def __init__(
@@ -189,6 +192,8 @@ class LabRun:
         occlude: Sequence[tuple[float, float]] = (),
         worker: str = "none",
         vision: str = "render",
+        render_window: bool = True,
+        detect_window: bool = True,
     ) -> None:
         import uvs
         from uvs.robots import lab_urdf
@@ -274,7 +279,14 @@ class LabRun:
             self.world.reset(self.q0)
             self.spec = CameraSpec.from_dict(dict(cam_cfg))
             if vision == "render":
-                self.cam = CameraStream(self.spec, self.world, worker=worker, seed=self.seed)
+                self.cam = CameraStream(
+                    self.spec,
+                    self.world,
+                    worker=worker,
+                    seed=self.seed,
+                    window=render_window,
+                    detect_window=detect_window,
+                )
             else:
                 self.cam = IdealCameraStream(self.spec, self.world, self.marker, seed=self.seed)
             self.camera = self.cam.camera
@@ -395,7 +407,7 @@ class LabRun:
                     frame = None
             frame = faults.frame(t, frame)
             q, dq = w.state()
-            if not (np.all(np.isfinite(q)) and np.all(np.isfinite(dq))):
+            if not (np.isfinite(q).all() and np.isfinite(dq).all()):
                 abort = "plant state: not finite"
                 break
             acc.record_joints(q, dq)
@@ -408,7 +420,7 @@ class LabRun:
                 abort = f"the {kind} controller failed: {exc}"
                 break
             t_ctl += time.perf_counter() - t0
-            if tau.shape != (n,) or not np.all(np.isfinite(tau)):
+            if tau.shape != (n,) or not np.isfinite(tau).all():
                 abort = f"controller returned a bad torque {tau!r}"
                 break
             is_log = step % self.log_every == 0
@@ -755,6 +767,8 @@ def run_pybullet(
     summary: bool | None = None,
     grpc_port: int | None = None,
     web_port: int | None = None,
+    render_window: bool = True,
+    detect_window: bool = True,
 ) -> dict[str, Any] | tuple[dict[str, np.ndarray], dict[str, Any]]:
     """Run ``scenario`` (a dict from ``uvs.scenarios.load``, or a built-in name / TOML path) in
     closed loop in the PyBullet lab.
@@ -797,6 +811,11 @@ def run_pybullet(
     controller:
         A controller object with ``step(t, q, dq, frame) -> tau``, ``state``, ``kind``,
         ``points`` (default: ``uvs.ScenarioController(scenario)``).
+    render_window, detect_window:
+        Render (and detect the marker in) only the part of the image the scene's visual shapes
+        can reach (default; `uvs.sim.CameraStream`'s ``window`` / ``detect_window``): the same
+        frames up to a few edge pixels, corners within 0.001 px, about 3× less render time at
+        640×480. ``False``: the whole image, as before issue 13.
 
     Returns the metrics dict: ``rms_px_last``, ``max_px_last`` (image error of the true marker
     projection against the desired trajectory over the last 20 % of the run, px),
@@ -823,6 +842,8 @@ def run_pybullet(
         controller=controller,
         occlude=occlude,
         vision=vision,
+        render_window=render_window,
+        detect_window=detect_window,
     )
     dash = None
     try:

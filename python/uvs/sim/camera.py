@@ -47,6 +47,11 @@ __all__ = [
     "egl_available",
 ]
 
+#: Pixels added around the image of the scene's bounding boxes when only that window is
+#: rendered (`PinholeCamera.window`): the boxes already contain the shapes, the margin covers the
+#: renderer's single-precision arithmetic.
+WINDOW_MARGIN_PX = 2
+
 #: Pixel-centre offset (o_u, o_v) of each renderer, measured by tests/test_camera.py.
 PIXEL_OFFSET: dict[str, tuple[float, float]] = {
     "tiny": (0.0, -1.0),
@@ -318,13 +323,71 @@ class PinholeCamera:
             & (uv[:, 1] <= self.height - 0.5 - margin)
         )
 
-    def render(self, client: int, *, segmentation: bool = False):
-        """Render the scene of PyBullet ``client``: rgb (H, W, 3) uint8 (and seg (H, W) int32)."""
-        return render_rgb(self, client, segmentation=segmentation)
+    def window(self, points_world: Any, margin: int = WINDOW_MARGIN_PX):
+        """The pixel rectangle (x0, y0, x1, y1) (columns x0..x1-1, rows y0..y1-1) of the image
+        that contains the image of the convex hull of ``points_world`` (N, 3) grown by
+        ``margin`` px, with the image's own aspect ratio, inside the image; ``(0, 0, 0, 0)``
+        when the hull is entirely outside the view. ``None`` (render the whole image) when a
+        point is not in front of the near plane: the hull may then cover any pixel.
+
+        A perspective map sends the hull of the points to the hull of their images as long as
+        every point is in front of the camera, so no pixel outside the rectangle can be drawn.
+        The aspect ratio is kept because the tiny renderer's shading depends on the ratio of the
+        projection's x and y scales (a window of another shape shades the same surfaces up to
+        ±24 grey levels differently); with the image's ratio a window render differs from the
+        full render only in the rounding of a few edge pixels (tests/test_camera.py).
+        """
+        X = np.asarray(points_world, dtype=np.float64).reshape(-1, 3)
+        W, H = self.width, self.height
+        if len(X) and not np.all(self.depth(X) > self.spec.near):
+            return None
+        uv = self.project(X) if len(X) else np.zeros((0, 2))
+        if not np.all(np.isfinite(uv)):
+            return None
+        # pixel (c, r) of this camera samples the continuous point (c, r) of `project`
+        lo = np.floor(uv.min(axis=0, initial=np.inf)) - margin
+        hi = np.ceil(uv.max(axis=0, initial=-np.inf)) + margin + 1
+        x0, y0 = max(lo[0], 0.0), max(lo[1], 0.0)
+        x1, y1 = min(hi[0], float(W)), min(hi[1], float(H))
+        if not (x1 > x0 and y1 > y0):
+            return (0, 0, 0, 0)
+        # the smallest rectangle of the image's shape (a·m × b·m px) around it
+        g = math.gcd(W, H)
+        a, b = W // g, H // g
+        m = max(math.ceil((x1 - x0) / a), math.ceil((y1 - y0) / b))
+        w, h = a * m, b * m
+        if w >= W or h >= H:
+            return (0, 0, W, H)
+        cx, cy = int(x0 + x1) // 2, int(y0 + y1) // 2
+        X0 = min(max(cx - w // 2, 0), W - w)
+        Y0 = min(max(cy - h // 2, 0), H - h)
+        return (X0, Y0, X0 + w, Y0 + h)
+
+    def window_projection(self, window: tuple[int, int, int, int]) -> list[float]:
+        """The projection matrix (PyBullet's flat column-major list) that renders the pixel
+        rectangle ``window`` = (x0, y0, x1, y1) of this camera's image as an image of its own:
+        the NDC of the full image scaled and shifted so that the window fills [-1, 1]²."""
+        x0, y0, x1, y1 = window
+        w, h = x1 - x0, y1 - y0
+        sx, sy = self.width / w, self.height / h
+        P = self.P.copy()
+        # clip coordinates: x' = sx x + (sx - 2 x0 / w - 1) w_clip, likewise for y (v down)
+        P[0] = sx * self.P[0] + (sx - 2.0 * x0 / w - 1.0) * self.P[3]
+        P[1] = sy * self.P[1] + (1.0 - sy + 2.0 * y0 / h) * self.P[3]
+        return [float(v) for v in P.T.reshape(-1)]
+
+    def render(self, client: int, *, segmentation: bool = False, window=None):
+        """Render the scene of PyBullet ``client``: rgb (H, W, 3) uint8 (and seg (H, W) int32).
+
+        With ``window`` = (x0, y0, x1, y1) only that rectangle is rendered (see `window`): the
+        rest of the image is the renderer's background (white, segmentation -1), which is
+        what the full render gives there when no geometry can reach it."""
+        return render_rgb(self, client, segmentation=segmentation, window=window)
 
 
-def render_rgb(cam: PinholeCamera, client: int, *, segmentation: bool = False):
-    """p.getCameraImage with the camera's matrices.
+def render_rgb(cam: PinholeCamera, client: int, *, segmentation: bool = False, window=None):
+    """p.getCameraImage with the camera's matrices (of the pixel rectangle ``window`` only,
+    when given: `PinholeCamera.window`).
 
     The light sits at the camera (a ring light: light direction = position - look_at, ambient
     0.5, diffuse 0.5, no specular, no shadows) so that a marker facing the camera shows a white
@@ -332,13 +395,34 @@ def render_rgb(cam: PinholeCamera, client: int, *, segmentation: bool = False):
     accuracy (docs/lab.md). For "egl" the renderer must have been prepared for ``client`` with
     `select_renderer` (the EGL plugin replaces the renderer of its client).
     """
+    H, W = cam.height, cam.width
+    if window is None or tuple(window) == (0, 0, W, H):
+        rgb, seg = _render(cam, client, W, H, cam.projection_matrix, segmentation)
+        return (rgb, seg) if segmentation else rgb
+    if cam.renderer != "tiny":
+        raise ValueError("window: only the tiny renderer's background is known (white)")
+    x0, y0, x1, y1 = (int(v) for v in window)
+    out = np.full((H, W, 3), 255, dtype=np.uint8)  # the tiny renderer's clear colour
+    seg_out = np.full((H, W), -1, dtype=np.int32) if segmentation else None
+    if x1 > x0 and y1 > y0:
+        P = cam.window_projection(window)
+        rgb, seg = _render(cam, client, x1 - x0, y1 - y0, P, segmentation)
+        out[y0:y1, x0:x1] = rgb
+        if segmentation:
+            seg_out[y0:y1, x0:x1] = seg
+    return (out, seg_out) if segmentation else out
+
+
+def _render(cam: PinholeCamera, client: int, w: int, h: int, projection, segmentation: bool):
+    import cv2
+
     flags = 0 if segmentation else p.ER_NO_SEGMENTATION_MASK
     ren = p.ER_TINY_RENDERER if cam.renderer == "tiny" else p.ER_BULLET_HARDWARE_OPENGL
     img = p.getCameraImage(
-        cam.width,
-        cam.height,
+        w,
+        h,
         cam.view_matrix,
-        cam.projection_matrix,
+        projection,
         renderer=ren,
         flags=flags,
         shadow=0,
@@ -348,12 +432,10 @@ def render_rgb(cam: PinholeCamera, client: int, *, segmentation: bool = False):
         lightSpecularCoeff=0.0,
         physicsClientId=client,
     )
-    rgba = np.asarray(img[2], dtype=np.uint8).reshape(cam.height, cam.width, 4)
-    rgb = np.ascontiguousarray(rgba[:, :, :3])
-    if segmentation:
-        seg = np.asarray(img[4], dtype=np.int32).reshape(cam.height, cam.width)
-        return rgb, seg
-    return rgb
+    rgba = np.asarray(img[2], dtype=np.uint8).reshape(h, w, 4)  # a view (PyBullet with NumPy)
+    rgb = cv2.cvtColor(rgba, cv2.COLOR_RGBA2RGB)  # one fast pass (NumPy's strided copy: ~3 ms)
+    seg = np.asarray(img[4], dtype=np.int32).reshape(h, w) if segmentation else None
+    return rgb, seg
 
 
 # ---------------------------------------------------------------------------------------------
@@ -384,7 +466,15 @@ class Frame:
 class _Mirror:
     """A render-only copy of a World (its own DIRECT client) plus camera and detector."""
 
-    def __init__(self, world_desc: dict, spec: CameraSpec, renderer: str, det_args: dict):
+    def __init__(
+        self,
+        world_desc: dict,
+        spec: CameraSpec,
+        renderer: str,
+        det_args: dict,
+        window: bool,
+        detect_window: bool,
+    ):
         from uvs.sim.vision import MarkerDetector
         from uvs.sim.world import World
 
@@ -392,22 +482,37 @@ class _Mirror:
         self.renderer = select_renderer(self.world.client, renderer)
         self.camera = PinholeCamera(spec, renderer=self.renderer)
         self.detector = MarkerDetector(**det_args)
+        self.window = window
+        self.detect_window = detect_window
 
     def job(self, state, scene, keep_rgb: bool):
         w = self.world
         for b in scene[len(w.scene) :]:
             w._add(type(b)(b.kind, b.size, b.rgba, b.position, b.orientation))
         w.apply_render_state(state)
-        rgb = self.camera.render(w.client)
-        return (rgb if keep_rgb else None), self.detector.detect(rgb)
+        rgb, win = render_world(self.camera, w, window=self.window)
+        det = self.detector.detect(rgb, roi=win if self.detect_window else None)
+        return (rgb if keep_rgb else None), det
+
+
+def render_world(camera: PinholeCamera, world, *, window: bool = True):
+    """``camera.render`` of ``world``'s client: ``(rgb, win)``. With ``window`` (tiny renderer)
+    only the rectangle ``win`` that the world's visual shapes can reach is rendered
+    (`PinholeCamera.window`, `World.visual_hull_points`); ``win`` is None when the whole image
+    was rendered."""
+    win = None
+    if window and camera.renderer == "tiny":
+        pts = world.visual_hull_points()
+        win = None if pts is None else camera.window(pts)
+    return camera.render(world.client, window=win), win
 
 
 _PROCESS_MIRROR: _Mirror | None = None
 
 
-def _process_init(world_desc, spec, renderer, det_args) -> None:
+def _process_init(world_desc, spec, renderer, det_args, window, detect_window) -> None:
     global _PROCESS_MIRROR
-    _PROCESS_MIRROR = _Mirror(world_desc, spec, renderer, det_args)
+    _PROCESS_MIRROR = _Mirror(world_desc, spec, renderer, det_args, window, detect_window)
 
 
 def _process_job(state, scene, keep_rgb):
@@ -444,6 +549,16 @@ class CameraStream:
     The delivered frames are identical in all modes (a frame is waited for when it is due, so the
     result never depends on the wall clock); a worker only lets rendering overlap with physics
     and control, and with other frames when the latency spans several frame periods.
+
+    window:
+      with the tiny renderer, render only the part of the image that the scene's visual shapes
+      can reach (`PinholeCamera.window`, from `World.visual_hull_points`) and fill the rest with
+      the renderer's white background: the same image up to the rounding of a few edge pixels
+      (tests/test_camera.py), at a fraction of the cost. ``False``: always the whole image.
+    detect_window:
+      detect the marker in that window only (`MarkerDetector.detect`'s ``roi``): the same
+      markers, corners within the sub-pixel refinement's accuracy (0.001 px) of a whole-image
+      detection. ``False``: detect in the whole image.
     """
 
     def __init__(
@@ -459,6 +574,8 @@ class CameraStream:
         seed: int = 0,
         keep_rgb: bool = True,
         min_area_px: float = 36.0,
+        window: bool = True,
+        detect_window: bool = True,
     ) -> None:
         from uvs.sim.vision import MarkerDetector
 
@@ -470,6 +587,8 @@ class CameraStream:
         self.world = world
         self.worker = worker
         self.keep_rgb = bool(keep_rgb)
+        self.window = bool(window)
+        self.detect_window = bool(detect_window)
         self.period = 1.0 / spec.rate_hz
         self._det_args = {
             "marker_id": marker_id,
@@ -497,7 +616,14 @@ class CameraStream:
         self._visible: bool | None = None
         self._pool = None
         if worker == "thread":
-            self._mirror = _Mirror(world.description(), spec, self.renderer, self._det_args)
+            self._mirror = _Mirror(
+                world.description(),
+                spec,
+                self.renderer,
+                self._det_args,
+                self.window,
+                self.detect_window,
+            )
             self.renderer = self._mirror.renderer
             self._pool = concurrent.futures.ThreadPoolExecutor(max_workers=1)
         elif worker == "process":
@@ -507,7 +633,14 @@ class CameraStream:
                 max_workers=workers,
                 mp_context=mp.get_context("spawn"),
                 initializer=_process_init,
-                initargs=(world.description(), spec, self.renderer, self._det_args),
+                initargs=(
+                    world.description(),
+                    spec,
+                    self.renderer,
+                    self._det_args,
+                    self.window,
+                    self.detect_window,
+                ),
             )
         self.camera = PinholeCamera(spec, renderer=self.renderer)
 
@@ -531,8 +664,9 @@ class CameraStream:
         if self.hidden:  # the marker is not seen: no detection (nothing rendered)
             fut = _Immediate((None, None))
         elif self.worker == "none":
-            rgb = self.camera.render(self.world.client)
-            fut = _Immediate(((rgb if self.keep_rgb else None), self.detector.detect(rgb)))
+            rgb, win = render_world(self.camera, self.world, window=self.window)
+            det = self.detector.detect(rgb, roi=win if self.detect_window else None)
+            fut = _Immediate(((rgb if self.keep_rgb else None), det))
         elif self.worker == "thread":
             state = self.world.render_state()
             scene = list(self.world.description()["scene"])

@@ -5,6 +5,7 @@ Pixel coordinates follow OpenCV: u to the right, v down, integer values at pixel
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import cv2
@@ -91,14 +92,39 @@ class MarkerDetector:
         if not (isinstance(refine_win, int) and refine_win >= 1):
             raise ValueError("refine_win must be an int >= 1")
         self.min_area_px = float(min_area_px)
+        self.refine_win = refine_win
+        self._detector = cv2.aruco.ArucoDetector(get_dictionary(dictionary), self._params())
+        self._roi_detector = cv2.aruco.ArucoDetector(get_dictionary(dictionary), self._params())
+
+    def _params(self, scale: tuple[int, int] | None = None):
+        """ArUco's parameters: sub-pixel corner refinement (window ``refine_win``, 100
+        iterations, 0.001 px). ``scale`` = (full, part): for a part of the image whose larger
+        side is ``part`` px instead of ``full``; ArUco's perimeter limits are rates of the
+        image's larger side truncated to whole pixels (``int(rate * max(W, H))``), and the
+        part's rates give the same whole numbers."""
         params = cv2.aruco.DetectorParameters()
         params.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_SUBPIX
-        params.cornerRefinementWinSize = refine_win
+        params.cornerRefinementWinSize = self.refine_win
         params.cornerRefinementMaxIterations = 100
         params.cornerRefinementMinAccuracy = 0.001
-        self._detector = cv2.aruco.ArucoDetector(get_dictionary(dictionary), params)
+        if scale is not None:
+            full, part = scale
+            for name in ("minMarkerPerimeterRate", "maxMarkerPerimeterRate"):
+                px = math.floor(getattr(params, name) * full)
+                setattr(params, name, (px + 0.5) / part)
+        return params
 
-    def detect(self, image) -> Detection | None:
+    def detect(self, image, *, roi=None) -> Detection | None:
+        """The marker in ``image`` (uint8 (H, W), (H, W, 3) RGB or (H, W, 4) RGBA), or None.
+
+        ``roi`` = (x0, y0, x1, y1): the caller knows the image is uniform background outside
+        that rectangle (a window render, `uvs.sim.PinholeCamera.window`). The detector then
+        works on the rectangle grown by `ROI_MARGIN_PX`, with its perimeter limits rescaled
+        to the same pixel values as on the whole image: the same candidates (thresholding sees
+        the same background across the cut), and corners that differ from the whole-image
+        detection only by the sub-pixel refinement's stopping accuracy (0.001 px), at a
+        fraction of the cost.
+        """
         img = np.asarray(image)
         if (
             img.dtype != np.uint8
@@ -108,19 +134,40 @@ class MarkerDetector:
             raise ValueError(
                 f"image must be uint8 (H, W), (H, W, 3) or (H, W, 4), got {img.dtype} {img.shape}"
             )
+        offset = (0, 0)
+        detector = self._detector
+        if roi is not None:
+            H, W = img.shape[:2]
+            m = ROI_MARGIN_PX
+            x0, y0, x1, y1 = (int(v) for v in roi)
+            x0, y0, x1, y1 = max(x0 - m, 0), max(y0 - m, 0), min(x1 + m, W), min(y1 + m, H)
+            if x1 <= x0 or y1 <= y0:
+                return None  # nothing but background
+            if (x1 - x0, y1 - y0) != (W, H):
+                img = img[y0:y1, x0:x1]
+                offset = (x0, y0)
+                detector = self._roi_detector
+                detector.setDetectorParameters(self._params((max(W, H), max(x1 - x0, y1 - y0))))
         if img.ndim == 3:
             code = cv2.COLOR_RGB2GRAY if img.shape[2] == 3 else cv2.COLOR_RGBA2GRAY
             gray = cv2.cvtColor(np.ascontiguousarray(img), code)
         else:
             gray = np.ascontiguousarray(img)
-        corners, ids, _ = self._detector.detectMarkers(gray)
+        corners, ids, _ = detector.detectMarkers(gray)
         if ids is None:
             return None
         for c, i in zip(corners, ids.ravel(), strict=True):
             if int(i) != self.marker_id:
                 continue
-            det = Detection.from_corners(int(i), np.asarray(c).reshape(4, 2))
+            xy = np.asarray(c, dtype=np.float64).reshape(4, 2) + offset
+            det = Detection.from_corners(int(i), xy)
             if det.area < self.min_area_px or not np.all(np.isfinite(det.corners)):
                 return None
             return det
         return None
+
+
+#: Background pixels kept around the region of interest of `MarkerDetector.detect`: more than
+#: ArUco's minimum distance of a marker to the image border (3 px), so a marker is never
+#: rejected for being near the cut.
+ROI_MARGIN_PX = 16

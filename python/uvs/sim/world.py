@@ -35,7 +35,7 @@ def _vec(x, n: int, name: str) -> np.ndarray:
     a = np.asarray(x, dtype=np.float64)
     if a.shape != (n,):
         raise ValueError(f"{name} must have shape ({n},), got {a.shape}")
-    if not np.all(np.isfinite(a)):
+    if not np.isfinite(a).all():
         raise ValueError(f"{name} must be finite")
     return a
 
@@ -120,6 +120,8 @@ class World:
         self._friction = _per_joint(friction, self.n, "friction")
         self.scene: list[SceneBody] = []
         self.textures: list[tuple[str, str, bool]] = []  # apply_texture calls, for render mirrors
+        self._vis_bounds: list | None = None
+        self._vis_bounds_key: tuple = ()  # the client's bodies when _vis_bounds was computed
         self._cid = -1
         self._cid = p.connect(p.DIRECT)
         if self._cid < 0:
@@ -402,6 +404,69 @@ class World:
         self.textures.append((link, str(png_path), bool(hide_backing)))
         return tex
 
+    def visual_hull_points(self) -> np.ndarray | None:
+        """World points (N, 3) whose convex hull contains every visual shape of the client at
+        this instant: the eight corners of each shape's bounding box in its link frame (the
+        robot's links, extra bodies, any other body of the client), at the current poses.
+        ``None`` when a shape has no finite bound known here (a plane, a mesh that is neither
+        OBJ nor STL): the caller must then assume the shapes can be anywhere. Used to render
+        only the part of the image the scene can reach (`uvs.sim.PinholeCamera.window`)."""
+        bounds = self._visual_bounds()
+        if bounds is None:
+            return None
+        cid = self.client
+        out = []
+        for body, base_offset, links in bounds:
+            moving = [li for li, _ in links if li >= 0]
+            states = iter(
+                p.getLinkStates(body, moving, computeForwardKinematics=True, physicsClientId=cid)
+                if moving
+                else ()
+            )
+            for li, corners in links:
+                if li >= 0:
+                    ls = next(states)
+                    pos, orn = ls[4], ls[5]
+                else:  # the base: PyBullet reports its inertial frame
+                    pos, orn = p.getBasePositionAndOrientation(body, physicsClientId=cid)
+                    pos, orn = p.multiplyTransforms(pos, orn, *base_offset)
+                R = np.array(p.getMatrixFromQuaternion(orn), dtype=np.float64).reshape(3, 3)
+                out.append(corners @ R.T + np.asarray(pos))
+        return np.concatenate(out) if out else np.zeros((0, 3))
+
+    def _visual_bounds(self) -> list | None:
+        """Per body of the client: the base's inertial-to-link offset and, per link, the
+        bounding-box corners of its visual shapes in the link frame; cached until the client's
+        set of bodies changes."""
+        cid = self.client
+        bodies = tuple(
+            p.getBodyUniqueId(i, physicsClientId=cid)
+            for i in range(p.getNumBodies(physicsClientId=cid))
+        )
+        if self._vis_bounds_key == bodies:
+            return self._vis_bounds
+        bounds: list | None = []
+        for body in bodies:
+            per_link: dict[int, list[np.ndarray]] = {}
+            for v in p.getVisualShapeData(body, physicsClientId=cid):
+                box = _shape_box(v[2], v[3], v[4].decode())
+                if box is None:
+                    bounds = None
+                    break
+                lo, hi = box
+                c = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1])
+                              for z in (lo[2], hi[2])])  # fmt: skip
+                R = np.array(p.getMatrixFromQuaternion(v[6]), dtype=np.float64).reshape(3, 3)
+                per_link.setdefault(v[1], []).append(c @ R.T + np.asarray(v[5]))
+            if bounds is None:
+                break
+            dyn = p.getDynamicsInfo(body, -1, physicsClientId=cid)
+            base_offset = p.invertTransform(dyn[3], dyn[4])
+            links = [(li, np.concatenate(cs)) for li, cs in sorted(per_link.items())]
+            bounds.append((body, base_offset, links))
+        self._vis_bounds, self._vis_bounds_key = bounds, bodies
+        return bounds
+
     def _link_visuals(self, li: int) -> list:
         return [
             v for v in p.getVisualShapeData(self.robot, physicsClientId=self.client) if v[1] == li
@@ -499,6 +564,66 @@ def _rgba(x) -> tuple[float, float, float, float]:
     if np.any(c < 0) or np.any(c > 1):
         raise ValueError("rgba components must be in [0, 1]")
     return tuple(c.tolist())  # type: ignore[return-value]
+
+
+def _shape_box(geom: int, dims, mesh_file: str) -> tuple[np.ndarray, np.ndarray] | None:
+    """Bounding box (lo, hi) of a visual shape in its own frame, from `p.getVisualShapeData`'s
+    geometry type and dimensions (box: full extents; sphere: radius; cylinder and capsule:
+    length, radius along z; mesh: scale), or None when it has no finite bound known here."""
+    d = np.asarray(dims, dtype=np.float64)
+    if geom == p.GEOM_BOX:
+        h = d[:3] / 2.0
+    elif geom == p.GEOM_SPHERE:
+        h = np.full(3, d[0])
+    elif geom == p.GEOM_CYLINDER:
+        h = np.array([d[1], d[1], d[0] / 2.0])
+    elif geom == p.GEOM_CAPSULE:
+        h = np.array([d[1], d[1], d[0] / 2.0 + d[1]])
+    elif geom == p.GEOM_MESH:
+        box = _mesh_box(mesh_file)
+        if box is None:
+            return None
+        lo, hi = box[0] * d[:3], box[1] * d[:3]  # (a negative scale swaps the ends)
+        return np.minimum(lo, hi), np.maximum(lo, hi)
+    else:  # a plane (unbounded) or a type this code does not know
+        return None
+    return -h, h
+
+
+_MESH_BOXES: dict[str, tuple[np.ndarray, np.ndarray] | None] = {}
+
+
+def _mesh_box(path: str) -> tuple[np.ndarray, np.ndarray] | None:
+    """Bounding box of the vertices of an OBJ or STL file (cached), None for other formats."""
+    if path not in _MESH_BOXES:
+        _MESH_BOXES[path] = _read_mesh_box(Path(path))
+    return _MESH_BOXES[path]
+
+
+def _read_mesh_box(path: Path) -> tuple[np.ndarray, np.ndarray] | None:
+    suffix = path.suffix.lower()
+    try:
+        data = path.read_bytes()
+    except OSError:
+        return None
+    if suffix == ".obj":
+        rows = [ln.split()[1:4] for ln in data.decode(errors="replace").splitlines()
+                if ln.startswith("v ")]  # fmt: skip
+        v = np.array(rows, dtype=np.float64) if rows else np.zeros((0, 3))
+    elif suffix == ".stl":
+        if data[:5].lower() == b"solid" and b"facet" in data[:1024]:  # ASCII STL
+            rows = [ln.split()[1:4] for ln in data.decode(errors="replace").splitlines()
+                    if ln.strip().startswith("vertex")]  # fmt: skip
+            v = np.array(rows, dtype=np.float64) if rows else np.zeros((0, 3))
+        else:  # binary: 80-byte header, count, 50 bytes per facet (normal, 3 vertices, attr)
+            n = int(np.frombuffer(data, dtype="<u4", count=1, offset=80)[0])
+            rec = np.dtype([("n", "<f4", 3), ("v", "<f4", (3, 3)), ("a", "<u2")])
+            v = np.frombuffer(data, dtype=rec, count=n, offset=84)["v"].reshape(-1, 3)
+    else:
+        return None
+    if len(v) == 0 or not np.all(np.isfinite(v)):
+        return None
+    return v.min(axis=0).astype(np.float64), v.max(axis=0).astype(np.float64)
 
 
 def build_scene_body(cid: int, body: SceneBody) -> int:
