@@ -258,20 +258,26 @@ def test_thread_worker_gives_identical_frames(gen3_path):
     assert not np.array_equal(a[0].rgb, a[-1].rgb)
 
 
-def test_process_worker_gives_identical_frames(gen3_path):
+@pytest.mark.parametrize("workers", [1, 2])
+def test_process_worker_gives_identical_frames(gen3_path, workers):
+    """The worker processes' mirrors render and detect the very frames of the loop's own
+    client (images bit for bit: only the rendered window travels back, pasted into the
+    background), captured and delivered at the same instants."""
     spec = CameraSpec(rate_hz=30.0, latency_s=0.05)
     out = {}
     with World(gen3_path, active_joints=GEN3_ACTIVE) as w:
         attach_marker(w)
         for mode in ("none", "process"):
             w.reset(Q_VIEW)
-            with CameraStream(spec, w, worker=mode, workers=2, keep_rgb=False) as s:
+            with CameraStream(spec, w, worker=mode, workers=workers, keep_rgb=True) as s:
                 out[mode] = _run(s, w, 0.25)
     a, b = out["none"], out["process"]
     assert len(a) == len(b) >= 6
     for fa, fb in zip(a, b, strict=True):
         assert fa.t_capture == fb.t_capture and fa.t_deliver == fb.t_deliver
         np.testing.assert_array_equal(fa.detection.corners, fb.detection.corners)
+        np.testing.assert_array_equal(fa.rgb, fb.rgb)
+    assert not np.array_equal(a[0].rgb, a[-1].rgb)
 
 
 def test_stream_argument_errors(gen3_path):

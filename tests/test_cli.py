@@ -99,7 +99,16 @@ def test_json_output_is_the_metrics(tmp_path):
     assert saved["steps"] == 500 and saved["rms_px_last"] == pytest.approx(m["rms_px_last"])
 
 
-@pytest.mark.parametrize("option", [["--serve"], ["--viewer", "spawn"], ["--grpc-port", "0"]])
+@pytest.mark.parametrize(
+    "option",
+    [
+        ["--serve"],
+        ["--viewer", "spawn"],
+        ["--grpc-port", "0"],
+        ["--full-frame"],
+        ["--render-worker", "process"],
+    ],
+)
 def test_options_that_do_not_apply_are_refused(option):
     r = uvs_cli("run", "leite-translation", "--plant", "rust", *option)
     line = one_error_line(r)

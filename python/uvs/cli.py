@@ -5,6 +5,7 @@ uvs scenarios                       list the built-in scenarios
 uvs config show NAME|--config FILE  print a scenario's full TOML (defaults included)
 uvs run NAME|--config FILE [--plant pybullet|rust] [--duration S] [--set section.key=value ...]
         [--metrics PATH.json] [--logs PATH.parquet] [--json] [--quiet]
+        [--full-frame] [--render-worker none|process]
         [--save PATH.rrd | --viewer spawn | --serve [--grpc-port N] [--web-port N]]
 uvs demo [--duration S] [--save PATH.rrd] ...     (the same options as run, PyBullet plant)
 uvs plot RUN.parquet --out DIR      the figures of a run (PNG)
@@ -261,6 +262,9 @@ def _run(sc: dict, args, *, plant: str) -> dict:
                 with_logs=True,
                 grpc_port=args.grpc_port,
                 web_port=args.web_port,
+                render_window=not args.full_frame,
+                detect_window=not args.full_frame,
+                worker=args.render_worker,
             )
         interrupted = bool(metrics.get("interrupted"))
     metrics = {"scenario": sc["name"], "plant": plant, **metrics}
@@ -300,6 +304,9 @@ def _check_run_args(args, plant: str) -> None:
         for opt, val in (("--grpc-port", args.grpc_port), ("--web-port", args.web_port)):
             if val is not None:
                 raise ValueError(f"{opt}: only with --serve")
+        if args.full_frame or args.render_worker != "none":
+            opt = "--full-frame" if args.full_frame else "--render-worker"
+            raise ValueError(f"{opt}: only for the PyBullet plant's camera (--plant pybullet)")
     elif (args.grpc_port is not None or args.web_port is not None) and not args.serve:
         raise ValueError("--grpc-port/--web-port: only with --serve")
     n_out = sum(bool(x) for x in (args.save, args.viewer, args.serve))
@@ -540,6 +547,18 @@ def build_parser() -> argparse.ArgumentParser:
         q.add_argument("--logs", metavar="PATH.parquet", help="write every logged channel here")
         q.add_argument("--json", action="store_true", help="print the metrics as JSON on stdout")
         q.add_argument("--quiet", action="store_true", help="no progress line on stderr")
+        q.add_argument(
+            "--full-frame",
+            action="store_true",
+            help="PyBullet: render and search the whole image every frame (slower; by default "
+            "only the window the scene can reach)",
+        )
+        q.add_argument(
+            "--render-worker",
+            choices=["none", "process"],
+            default="none",
+            help="PyBullet: render and detect in the loop (none, default) or in a worker process",
+        )
 
     r = sub.add_parser("run", help="run a scenario")
     r.add_argument("name", nargs="?")

@@ -373,6 +373,8 @@ class LabRun:
             dashboard.log_robot_model(self.urdf)
             dashboard.log_camera_frustum(self.spec, self.camera)
             dashboard.log_event(0.0, f"{self.name}: {kind} controller, PyBullet plant")
+        if hasattr(cam, "keep_rgb"):  # frames carry their image only when it is recorded
+            cam.keep_rgb = dashboard is not None
         wall0 = time.perf_counter()
         # the scenario's [[faults]], applied where the Rust runner applies them
         faults = self._fault_source.fault_injector()
@@ -427,11 +429,12 @@ class LabRun:
             if step >= last_from or is_log:
                 t0 = time.perf_counter()
                 px = self.true_corners_px()
-                centre = diagonal_intersection(px)
                 st = ctl.state
                 desired = np.asarray(st["desired"], dtype=np.float64)
-                des_pts = None if self.joint_space else _desired(st, kind, self.points)[0]
                 err, area_err = acc.record(step, px, desired, tau)
+                if is_log:  # (only the log and the dashboard use the centre)
+                    centre = diagonal_intersection(px)
+                    des_pts = None if self.joint_space else _desired(st, kind, self.points)[0]
                 t_truth += time.perf_counter() - t0
                 if is_log:
                     rec.append(self, t, q, dq, tau, st, centre, px, err, area_err, frame)
@@ -769,6 +772,7 @@ def run_pybullet(
     web_port: int | None = None,
     render_window: bool = True,
     detect_window: bool = True,
+    worker: str = "none",
 ) -> dict[str, Any] | tuple[dict[str, np.ndarray], dict[str, Any]]:
     """Run ``scenario`` (a dict from ``uvs.scenarios.load``, or a built-in name / TOML path) in
     closed loop in the PyBullet lab.
@@ -812,10 +816,15 @@ def run_pybullet(
         A controller object with ``step(t, q, dq, frame) -> tau``, ``state``, ``kind``,
         ``points`` (default: ``uvs.ScenarioController(scenario)``).
     render_window, detect_window:
-        Render (and detect the marker in) only the part of the image the scene's visual shapes
-        can reach (default; `uvs.sim.CameraStream`'s ``window`` / ``detect_window``): the same
-        frames up to a few edge pixels, corners within 0.001 px, about 3× less render time at
-        640×480. ``False``: the whole image, as before issue 13.
+        Render (and search for the marker in) only the part of the image the scene's visual
+        shapes can reach (default; `uvs.sim.CameraStream`'s ``window`` / ``detect_window``):
+        the whole-image frames up to the renderer's rounding (one grey level, a few edge
+        pixels; corners within 0.05 px, the window search adds at most 0.001 px) at about a
+        third of the render time at 640×480. ``False``: the whole image, as before issue 13.
+    worker:
+        ``"none"`` (default): render and detect in the loop's process; ``"process"``: in a
+        worker process while physics and control run (`uvs.sim.CameraStream`; the same frames,
+        docs/benchmarks.md has what it buys).
 
     Returns the metrics dict: ``rms_px_last``, ``max_px_last`` (image error of the true marker
     projection against the desired trajectory over the last 20 % of the run, px),
@@ -844,6 +853,7 @@ def run_pybullet(
         vision=vision,
         render_window=render_window,
         detect_window=detect_window,
+        worker=worker,
     )
     dash = None
     try:

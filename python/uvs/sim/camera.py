@@ -302,8 +302,11 @@ class PinholeCamera:
         single = np.asarray(points_world).ndim == 1
         Xc = self.to_camera(points_world)
         Z = Xc[:, 2]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            x = np.where(Z[:, None] > 0, Xc[:, :2] / Z[:, None], np.nan)
+        if (Z > 0).all():
+            x = Xc[:, :2] / Z[:, None]
+        else:
+            with np.errstate(divide="ignore", invalid="ignore"):
+                x = np.where(Z[:, None] > 0, Xc[:, :2] / Z[:, None], np.nan)
         uv = x @ self.K[:2, :2].T + self.K[:2, 2]
         return uv[0] if single else uv
 
@@ -486,13 +489,18 @@ class _Mirror:
         self.detect_window = detect_window
 
     def job(self, state, scene, keep_rgb: bool):
+        """(rgb or None, detection) of the instant ``state`` (`World.render_state`)."""
+        rgb, win, det = self.render_detect(state, scene)
+        return (rgb if keep_rgb else None), det
+
+    def render_detect(self, state, scene):
         w = self.world
         for b in scene[len(w.scene) :]:
             w._add(type(b)(b.kind, b.size, b.rgba, b.position, b.orientation))
         w.apply_render_state(state)
         rgb, win = render_world(self.camera, w, window=self.window)
         det = self.detector.detect(rgb, roi=win if self.detect_window else None)
-        return (rgb if keep_rgb else None), det
+        return rgb, win, det
 
 
 def render_world(camera: PinholeCamera, world, *, window: bool = True):
@@ -507,17 +515,117 @@ def render_world(camera: PinholeCamera, world, *, window: bool = True):
     return camera.render(world.client, window=win), win
 
 
-_PROCESS_MIRROR: _Mirror | None = None
+def _worker_main(conn, mirror_args) -> None:
+    """A render worker process: build the mirror, then answer each (state, scene, keep_rgb)
+    with (ok, (window, pixels, detection)) — only the rendered window's pixels travel."""
+    try:
+        mirror = _Mirror(*mirror_args)
+    except Exception as exc:  # reported to the parent, which raises it
+        conn.send((False, f"{type(exc).__name__}: {exc}"))
+        return
+    conn.send((True, None))
+    try:
+        while True:
+            try:
+                msg = conn.recv()
+            except EOFError:
+                break
+            if msg is None:
+                break
+            state, scene, keep_rgb = msg
+            try:
+                rgb, win, det = mirror.render_detect(state, scene)
+                pixels = None
+                if keep_rgb:
+                    x0, y0, x1, y1 = win if win is not None else (0, 0, rgb.shape[1], rgb.shape[0])
+                    pixels = rgb[y0:y1, x0:x1]
+                conn.send((True, (win, pixels, det)))
+            except Exception as exc:
+                conn.send((False, f"{type(exc).__name__}: {exc}"))
+    finally:
+        mirror.world.close()
 
 
-def _process_init(world_desc, spec, renderer, det_args, window, detect_window) -> None:
-    global _PROCESS_MIRROR
-    _PROCESS_MIRROR = _Mirror(world_desc, spec, renderer, det_args, window, detect_window)
+class _WorkerProcesses:
+    """``n`` spawned render workers, each with its own mirror client, fed over a pipe in turn.
+
+    No executor threads: a frame is one ``send`` at capture and one ``recv`` at delivery, in
+    capture order (each pipe answers its requests in the order they came)."""
+
+    def __init__(self, n: int, mirror_args: tuple, width: int, height: int) -> None:
+        import multiprocessing as mp
+
+        ctx = mp.get_context("spawn")
+        self.width, self.height = width, height
+        self._conns, self._procs = [], []
+        self._outstanding: list[int] = []
+        self._next = 0
+        try:
+            for _ in range(n):
+                parent, child = ctx.Pipe()
+                proc = ctx.Process(target=_worker_main, args=(child, mirror_args), daemon=True)
+                proc.start()
+                child.close()
+                self._conns.append(parent)
+                self._procs.append(proc)
+                self._outstanding.append(0)
+            for conn in self._conns:
+                ok, err = conn.recv()
+                if not ok:
+                    raise RuntimeError(f"render worker: {err}")
+        except BaseException:
+            self.close()
+            raise
+
+    def submit(self, state, scene, keep_rgb: bool) -> _Reply:
+        k = self._next
+        self._next = (k + 1) % len(self._conns)
+        self._conns[k].send((state, scene, keep_rgb))
+        self._outstanding[k] += 1
+        return _Reply(self, k)
+
+    def receive(self, k: int):
+        self._outstanding[k] -= 1
+        return self._conns[k].recv()
+
+    def close(self) -> None:
+        for k, conn in enumerate(self._conns):
+            try:
+                while self._outstanding[k] > 0:  # answers nobody collected (end of a run)
+                    self.receive(k)
+                conn.send(None)
+            except (OSError, EOFError, ValueError):
+                pass
+        for proc in self._procs:
+            proc.join(timeout=5)
+            if proc.is_alive():  # pragma: no cover - a stuck worker
+                proc.terminate()
+                proc.join()
+        for conn in self._conns:
+            conn.close()
+        self._conns, self._procs = [], []
 
 
-def _process_job(state, scene, keep_rgb):
-    assert _PROCESS_MIRROR is not None
-    return _PROCESS_MIRROR.job(state, scene, keep_rgb)
+class _Reply:
+    """A worker's answer for one frame: (rgb or None, detection), like a future's result."""
+
+    def __init__(self, workers: _WorkerProcesses, k: int) -> None:
+        self._workers, self._k = workers, k
+
+    def result(self):
+        ok, value = self._workers.receive(self._k)
+        if not ok:
+            raise RuntimeError(f"render worker: {value}")
+        win, pixels, det = value
+        if pixels is None:
+            return None, det
+        if win is None:
+            return pixels, det
+        w, h = self._workers.width, self._workers.height
+        rgb = np.full((h, w, 3), 255, dtype=np.uint8)  # the tiny renderer's background
+        x0, y0, x1, y1 = win
+        rgb[y0:y1, x0:x1] = pixels
+        return rgb, det
 
 
 class _Immediate:
@@ -627,21 +735,15 @@ class CameraStream:
             self.renderer = self._mirror.renderer
             self._pool = concurrent.futures.ThreadPoolExecutor(max_workers=1)
         elif worker == "process":
-            import multiprocessing as mp
-
-            self._pool = concurrent.futures.ProcessPoolExecutor(
-                max_workers=workers,
-                mp_context=mp.get_context("spawn"),
-                initializer=_process_init,
-                initargs=(
-                    world.description(),
-                    spec,
-                    self.renderer,
-                    self._det_args,
-                    self.window,
-                    self.detect_window,
-                ),
+            args = (
+                world.description(),
+                spec,
+                self.renderer,
+                self._det_args,
+                self.window,
+                self.detect_window,
             )
+            self._pool = _WorkerProcesses(workers, args, spec.width, spec.height)
         self.camera = PinholeCamera(spec, renderer=self.renderer)
 
     # -------------------------------------------------------------------------------------
@@ -674,7 +776,7 @@ class CameraStream:
         else:
             state = self.world.render_state()
             scene = self.world.description()["scene"]
-            fut = self._pool.submit(_process_job, state, scene, self.keep_rgb)
+            fut = self._pool.submit(state, scene, self.keep_rgb)
         self._pending.append((t_deliver, idx, t, fut, noise))
 
     def _deliver(self, t_deliver: float, idx: int, t_capture: float, fut, noise) -> Frame:
@@ -702,7 +804,10 @@ class CameraStream:
         return out
 
     def close(self) -> None:
-        if self._pool is not None:
+        if isinstance(self._pool, _WorkerProcesses):
+            self._pool.close()
+            self._pool = None
+        elif self._pool is not None:
             self._pool.shutdown(wait=True, cancel_futures=True)
             self._pool = None
         if self.worker == "thread" and getattr(self, "_mirror", None) is not None:

@@ -292,7 +292,7 @@ class World:
         pts = np.asarray(local_point, dtype=np.float64)
         single = pts.ndim == 1
         pts = np.atleast_2d(pts)
-        if pts.ndim != 2 or pts.shape[1] != 3 or not np.all(np.isfinite(pts)):
+        if pts.ndim != 2 or pts.shape[1] != 3 or not np.isfinite(pts).all():
             raise ValueError(
                 f"local_point must be finite with shape (3,) or (N, 3), got {pts.shape}"
             )
