@@ -177,6 +177,9 @@ class LabRun:
     arrays at the log rate, the channels and shapes of `uvs.run_rust`'s logs, see `uvs.results`).
     Ctrl-C (SIGINT) during `run` ends the loop at the current step: the metrics then
     cover the steps run (``interrupted`` True, ``steps`` the steps done).
+
+    ``worker``, ``render_window`` and ``detect_window`` are `uvs.sim.CameraStream`'s ``worker``,
+    ``window`` and ``detect_window`` (rendering and detection only where the scene can be).
     """
 
     def __init__(
@@ -189,6 +192,8 @@ class LabRun:
         occlude: Sequence[tuple[float, float]] = (),
         worker: str = "none",
         vision: str = "render",
+        render_window: bool = True,
+        detect_window: bool = True,
     ) -> None:
         import uvs
         from uvs.robots import lab_urdf
@@ -274,7 +279,14 @@ class LabRun:
             self.world.reset(self.q0)
             self.spec = CameraSpec.from_dict(dict(cam_cfg))
             if vision == "render":
-                self.cam = CameraStream(self.spec, self.world, worker=worker, seed=self.seed)
+                self.cam = CameraStream(
+                    self.spec,
+                    self.world,
+                    worker=worker,
+                    seed=self.seed,
+                    window=render_window,
+                    detect_window=detect_window,
+                )
             else:
                 self.cam = IdealCameraStream(self.spec, self.world, self.marker, seed=self.seed)
             self.camera = self.cam.camera
@@ -361,6 +373,8 @@ class LabRun:
             dashboard.log_robot_model(self.urdf)
             dashboard.log_camera_frustum(self.spec, self.camera)
             dashboard.log_event(0.0, f"{self.name}: {kind} controller, PyBullet plant")
+        if hasattr(cam, "keep_rgb"):  # frames carry their image only when it is recorded
+            cam.keep_rgb = dashboard is not None
         wall0 = time.perf_counter()
         # the scenario's [[faults]], applied where the Rust runner applies them
         faults = self._fault_source.fault_injector()
@@ -395,7 +409,7 @@ class LabRun:
                     frame = None
             frame = faults.frame(t, frame)
             q, dq = w.state()
-            if not (np.all(np.isfinite(q)) and np.all(np.isfinite(dq))):
+            if not (np.isfinite(q).all() and np.isfinite(dq).all()):
                 abort = "plant state: not finite"
                 break
             acc.record_joints(q, dq)
@@ -408,18 +422,19 @@ class LabRun:
                 abort = f"the {kind} controller failed: {exc}"
                 break
             t_ctl += time.perf_counter() - t0
-            if tau.shape != (n,) or not np.all(np.isfinite(tau)):
+            if tau.shape != (n,) or not np.isfinite(tau).all():
                 abort = f"controller returned a bad torque {tau!r}"
                 break
             is_log = step % self.log_every == 0
             if step >= last_from or is_log:
                 t0 = time.perf_counter()
                 px = self.true_corners_px()
-                centre = diagonal_intersection(px)
                 st = ctl.state
                 desired = np.asarray(st["desired"], dtype=np.float64)
-                des_pts = None if self.joint_space else _desired(st, kind, self.points)[0]
                 err, area_err = acc.record(step, px, desired, tau)
+                if is_log:  # (only the log and the dashboard use the centre)
+                    centre = diagonal_intersection(px)
+                    des_pts = None if self.joint_space else _desired(st, kind, self.points)[0]
                 t_truth += time.perf_counter() - t0
                 if is_log:
                     rec.append(self, t, q, dq, tau, st, centre, px, err, area_err, frame)
@@ -755,6 +770,9 @@ def run_pybullet(
     summary: bool | None = None,
     grpc_port: int | None = None,
     web_port: int | None = None,
+    render_window: bool = True,
+    detect_window: bool = True,
+    worker: str = "none",
 ) -> dict[str, Any] | tuple[dict[str, np.ndarray], dict[str, Any]]:
     """Run ``scenario`` (a dict from ``uvs.scenarios.load``, or a built-in name / TOML path) in
     closed loop in the PyBullet lab.
@@ -797,6 +815,16 @@ def run_pybullet(
     controller:
         A controller object with ``step(t, q, dq, frame) -> tau``, ``state``, ``kind``,
         ``points`` (default: ``uvs.ScenarioController(scenario)``).
+    render_window, detect_window:
+        Render (and search for the marker in) only the part of the image the scene's visual
+        shapes can reach (default; `uvs.sim.CameraStream`'s ``window`` / ``detect_window``):
+        the whole-image frames up to the renderer's rounding (one grey level, a few edge
+        pixels; corners within 0.05 px, the window search adds at most 0.001 px) at about a
+        third of the render time at 640×480. ``False``: the whole image, as before issue 13.
+    worker:
+        ``"none"`` (default): render and detect in the loop's process; ``"process"``: in a
+        worker process while physics and control run (`uvs.sim.CameraStream`; the same frames,
+        docs/benchmarks.md has what it buys).
 
     Returns the metrics dict: ``rms_px_last``, ``max_px_last`` (image error of the true marker
     projection against the desired trajectory over the last 20 % of the run, px),
@@ -823,6 +851,9 @@ def run_pybullet(
         controller=controller,
         occlude=occlude,
         vision=vision,
+        render_window=render_window,
+        detect_window=detect_window,
+        worker=worker,
     )
     dash = None
     try:
