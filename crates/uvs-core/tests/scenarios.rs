@@ -201,12 +201,13 @@ fn builtin_metrics_match_the_pre_refactor_values() {
         // adaptation, docs/theory.md R9, and K4 = 10): recorded when it became the default.
         // (The Γ-gradient robust law with K4 = 100 gave 2.337769513270726 px here; the filter
         // with the plain Γ prior of 100 first-frame informations 0.43073752090950873 px; since
-        // issue 10 the offset prior R9a and 10 first-frame informations.)
+        // issue 10 the offset prior R9a and 10 first-frame informations, 0.3180926674890669 px
+        // and max |τ| 13.918940977812582; since then the integral action R11, λ_i = 8.)
         (
             "wang-liu-circle",
             None,
-            0.3180926674890669,
-            13.918940977812582,
+            0.030231645813934924,
+            13.926619606858578,
         ),
         (
             "ibvs-baseline",
@@ -267,7 +268,7 @@ fn p_of(t: &[f64]) -> f64 {
 }
 
 /// Issue 11, item 3: the barrier scenario. The estimate approaches rank < 3; the barrier (26) and
-/// the rank guard (R11) keep `|p(θ̂)| ≥ ε − φ` with the sign of p(θ̂(0)) at every logged step,
+/// the rank guard (R10) keep `|p(θ̂)| ≥ ε − φ` with the sign of p(θ̂(0)) at every logged step,
 /// the barrier is active, and tracking converges. The same run without the guard lets p fall
 /// through the barrier and fails: the test discriminates.
 #[test]

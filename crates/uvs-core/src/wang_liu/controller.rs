@@ -85,7 +85,7 @@ pub struct RobustParams {
     /// depth-independent interaction matrix, so a small ratio lets the filter explain an image
     /// offset by an offset first instead of by turning the Jacobian (1 = the plain Γ prior).
     pub offset_prior_ratio: f64,
-    /// Keep θ̂ out of the barrier's inner branch across discrete steps ([`rank_guard`], R11).
+    /// Keep θ̂ out of the barrier's inner branch across discrete steps ([`rank_guard`], R10).
     pub rank_guard: bool,
 }
 
@@ -347,7 +347,7 @@ pub fn dead_zone(e: &Vector2<f64>, d: f64) -> Vector2<f64> {
     }
 }
 
-/// Robust law, rank guard (`docs/theory.md`, "The robust law", R11): keeps the estimate in
+/// Robust law, rank guard (`docs/theory.md`, "The robust law", R10): keeps the estimate in
 /// `P = {θ : sign p(θ) = s₀, |p(θ)| ≥ ε − φ}`, the set where the barrier of eq. (26) has not
 /// reached its steep inner branch (p of [`singularity_measure`], `s₀` the sign of p(θ̂(0))).
 /// A discrete step can jump across the barrier, which in continuous time would repel it (p

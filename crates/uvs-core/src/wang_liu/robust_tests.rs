@@ -654,7 +654,7 @@ fn offset_prior_explains_an_image_offset_by_the_offset_parameters() {
     }
 }
 
-/// R11: a camera-like θ (`M = K[R|t]`, p = f_u f_v > 0) and a random diagonal metric.
+/// R10: a camera-like θ (`M = K[R|t]`, p = f_u f_v > 0) and a random diagonal metric.
 fn guard_case(rng: &mut Rng) -> (Theta, Theta, PotentialParams) {
     let r = nalgebra::Rotation3::from_euler_angles(
         rng.uniform(-0.5, 0.5),
@@ -682,7 +682,7 @@ fn guard_case(rng: &mut Rng) -> (Theta, Theta, PotentialParams) {
     (theta, gamma, pp)
 }
 
-/// R11: a step that stays in P passes unchanged; from outside P the guard does not act; a step
+/// R10: a step that stays in P passes unchanged; from outside P the guard does not act; a step
 /// that crosses p = 0 ends in P (sign kept, |p| ≥ ε − φ), and for a truth beyond the tangent
 /// plane the guarded point's V_θ = ½‖θ − θ*‖²_Γ is at most the larger of its two ends.
 #[test]

@@ -113,7 +113,7 @@ pub struct WangLiuConfig {
     /// Robust law: prior of the image-offset parameters m14, m24 relative to Γ (R9a).
     #[serde(default = "default_offset_prior_ratio")]
     pub offset_prior_ratio: f64,
-    /// Robust law: keep θ̂ out of the rank barrier's inner branch across steps (R11).
+    /// Robust law: keep θ̂ out of the rank barrier's inner branch across steps (R10).
     #[serde(default = "default_true")]
     pub rank_guard: bool,
     /// Robust law: discount ξ of the smoother α–β–γ tracker whose velocities feed the
@@ -151,6 +151,16 @@ pub struct WangLiuConfig {
     pub k2_check: bool,
     #[serde(default = "default_k2_sigma")]
     pub k2_sigma: f64,
+    /// Integral action on the image error (R11): gain λ_i (1/s²; 0: off) and the limit of
+    /// `λ_i‖z_i‖` (px/s).
+    #[serde(default)]
+    pub integral_gain: f64,
+    #[serde(default = "default_integral_limit")]
+    pub integral_limit: f64,
+}
+
+fn default_integral_limit() -> f64 {
+    20.0
 }
 
 fn default_k2_sigma() -> f64 {
@@ -181,6 +191,13 @@ fn validate(c: &WangLiuConfig) -> Result<()> {
     }
     if !matches!(c.law.as_str(), "robust" | "implementable" | "printed") {
         return bad("law must be \"robust\", \"implementable\" or \"printed\"");
+    }
+    if !(c.integral_gain.is_finite()
+        && c.integral_gain >= 0.0
+        && c.integral_limit.is_finite()
+        && c.integral_limit > 0.0)
+    {
+        return bad("integral_gain must be non-negative and integral_limit positive");
     }
     if !(c.k2_sigma.is_finite() && c.k2_sigma > 1.0) {
         return bad("k2_sigma must be greater than 1");
@@ -396,6 +413,7 @@ fn build(ctx: &BuildContext<'_>, table: &toml::Table) -> Result<Box<dyn Servo>> 
             max_rejects: g.gate_max_rejects,
         })?;
         ctl.set_hold_gain(g.hold_gain)?;
+        ctl.set_integral(g.integral_gain, g.integral_limit)?;
         ctl.set_adaptation_estimator(ImageVelocityEstimator::new(
             AlphaBetaConfig::fading_memory(g.adapt_velocity_xi, g.sample_timeout, g.sample_timeout),
             k,
@@ -573,6 +591,8 @@ mod tests {
             ("barrier_ratio", Float(0.95)),
             ("k2_check", toml::Value::Boolean(true)),
             ("k2_sigma", Float(1.5)),
+            ("integral_gain", Float(0.0)),
+            ("integral_gain", Float(8.0)),
             ("rank_guard", toml::Value::Boolean(false)),
         ] {
             assert!(with(k, v.clone()).is_ok(), "{k} = {v} refused");
@@ -585,6 +605,10 @@ mod tests {
             ("barrier_ratio", Float(1.0)),
             ("barrier_ratio", Float(f64::NAN)),
             ("k2_sigma", Float(1.0)),
+            ("integral_gain", Float(-1.0)),
+            ("integral_gain", Float(f64::NAN)),
+            ("integral_limit", Float(0.0)),
+            ("integral_limit", Float(f64::INFINITY)),
             ("k2_sigma", Float(f64::INFINITY)),
             ("hold_gain", Float(-0.1)),
             ("hold_gain", Float(f64::NAN)),

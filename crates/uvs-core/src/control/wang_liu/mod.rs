@@ -61,6 +61,59 @@ pub struct WangLiuController {
     prev_theta: Theta,
     /// The smoother trackers of the robust law's velocity-prediction term.
     adapt_velocity: Option<ImageVelocityEstimator>,
+    /// Integral action on the image error (R11): gain λ_i (1/s²), limit of `λ_i‖z_i‖` (px/s)
+    /// and the integrals `z_i = ∫Δy_i dt`.
+    integral: ImageIntegral,
+}
+
+/// Robust law, integral action on the image error (`docs/theory.md`, R11): the reference
+/// velocity of eq. (11) becomes `ẏ_ir = ẏ_id − λ_i z_i − λΔy_i` with `ż_i = Δy_i`, so that
+/// `s_iy = 0` is the stable second-order filter `Δÿ_i + λΔẏ_i + λ_iΔy_i = 0` (for λ, λ_i > 0)
+/// and a constant or slowly varying mismatch of the feed-forward `ẏ_id` (the wrong Q̂ of one
+/// point) leaves no steady image error. `λ_i‖z_i‖` is clamped at `limit` (anti-windup) and `z`
+/// is frozen while the arm holds without vision.
+#[derive(Debug, Clone, Copy)]
+pub struct ImageIntegral {
+    pub gain: f64,
+    pub limit: f64,
+    z: [Vector2<f64>; K_MAX],
+}
+
+impl ImageIntegral {
+    /// Off (`gain = 0`).
+    pub fn off() -> Self {
+        Self {
+            gain: 0.0,
+            limit: 0.0,
+            z: [Vector2::zeros(); K_MAX],
+        }
+    }
+    /// Integrates `Δy = y − y_d` over `dt` and returns the shifted desired velocities
+    /// `ẏ_d − λ_i z` (first k entries of `out`).
+    pub fn update(
+        &mut self,
+        dt: f64,
+        y: &[Vector2<f64>],
+        y_d: &[Vector2<f64>],
+        yd_dot: &[Vector2<f64>],
+        out: &mut [Vector2<f64>],
+    ) {
+        for i in 0..y.len() {
+            out[i] = yd_dot[i];
+            if self.gain <= 0.0 {
+                continue;
+            }
+            let z = self.z[i] + (y[i] - y_d[i]) * dt;
+            let zmax = self.limit / self.gain;
+            let n = z.norm();
+            self.z[i] = if n > zmax && n > 0.0 {
+                z * (zmax / n)
+            } else {
+                z
+            };
+            out[i] -= self.z[i] * self.gain;
+        }
+    }
 }
 
 impl WangLiuController {
@@ -136,7 +189,22 @@ impl WangLiuController {
             v_terms: [0.0; 4],
             prev_theta: Theta::zeros(),
             adapt_velocity: None,
+            integral: ImageIntegral::off(),
         })
+    }
+
+    /// Integral action on the image error (R11): gain λ_i ≥ 0 (1/s², 0: off) and the limit
+    /// (px/s, > 0) of `λ_i‖z_i‖`.
+    pub fn set_integral(&mut self, gain: f64, limit: f64) -> Result<()> {
+        if !(gain.is_finite() && gain >= 0.0 && limit.is_finite() && limit > 0.0) {
+            return Err(UvsError::Domain {
+                arg: "integral",
+                reason: "gain must be non-negative and limit positive (finite)",
+            });
+        }
+        self.integral.gain = gain;
+        self.integral.limit = limit;
+        Ok(())
     }
 
     /// Smoother trackers fed with the same (gated) frames, whose velocities the robust law's
@@ -310,6 +378,9 @@ impl WangLiuController {
             if let Some(ns) = &self.null_space {
                 ns.velocity(q, &mut q_null.as_mut_slice()[..n]);
             }
+            let mut yd_dot_i = [Vector2::zeros(); K_MAX];
+            self.integral
+                .update(dt, &y[..k], y_d, yd_dot, &mut yd_dot_i[..k]);
             let inp = StepInput {
                 x: &x[..k],
                 jacobians: &jacs[..k],
@@ -317,7 +388,7 @@ impl WangLiuController {
                 y_dot: &ydot[..k],
                 qdot: dq,
                 y_d,
-                yd_dot,
+                yd_dot: &yd_dot_i[..k],
                 qdot_null: self.null_space.as_ref().map(|_| &q_null.as_slice()[..n]),
             };
             if let Some(av) = &self.adapt_velocity {
@@ -394,5 +465,42 @@ impl WangLiuController {
         self.status.tau = tau;
         self.status.saturated = saturated;
         Ok(tau)
+    }
+}
+
+#[cfg(test)]
+mod integral_tests {
+    use super::ImageIntegral;
+    use nalgebra::Vector2;
+
+    /// R11: `ẏ_d − λ_i z` with `z = ∫Δy dt` (explicit Euler), `λ_i‖z‖` clamped at the limit
+    /// along z's direction, and nothing when off.
+    #[test]
+    fn integral_shifts_the_desired_velocity_by_the_clamped_integral() {
+        let y = [Vector2::new(103.0, 48.0), Vector2::new(10.0, 10.0)];
+        let yd = [Vector2::new(100.0, 50.0), Vector2::new(10.0, 10.0)];
+        let ydd = [Vector2::new(5.0, -1.0), Vector2::new(0.5, 0.25)];
+        let mut out = [Vector2::zeros(); 2];
+        let mut off = ImageIntegral::off();
+        off.update(0.01, &y, &yd, &ydd, &mut out);
+        assert_eq!(out, ydd);
+        let mut ig = ImageIntegral::off();
+        ig.gain = 8.0;
+        ig.limit = 20.0;
+        ig.update(0.01, &y, &yd, &ydd, &mut out);
+        let want = ydd[0] - Vector2::new(3.0, -2.0) * (0.01 * 8.0);
+        assert!((out[0] - want).norm() < 1e-12, "{:?} vs {want:?}", out[0]);
+        assert_eq!(out[1], ydd[1]);
+        ig.update(0.01, &y, &yd, &ydd, &mut out);
+        let want = ydd[0] - Vector2::new(3.0, -2.0) * (0.02 * 8.0);
+        assert!((out[0] - want).norm() < 1e-12);
+        // Wind-up: after long enough the shift is the limit, along Δy.
+        for _ in 0..10_000 {
+            ig.update(0.01, &y, &yd, &ydd, &mut out);
+        }
+        let shift = ydd[0] - out[0];
+        assert!((shift.norm() - 20.0).abs() < 1e-9, "{}", shift.norm());
+        let dir = Vector2::new(3.0, -2.0).normalize();
+        assert!((shift.normalize() - dir).norm() < 1e-12);
     }
 }
