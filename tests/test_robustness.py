@@ -53,7 +53,8 @@ def test_leite_succeeds_across_its_default_envelope(tmp_path):
     assert not [r for r in mine if r["status"] != "ok"], info
     # measured 25/40 at seed 1 under the full criterion (joints within their position and
     # velocity limits; 36/40 on rms and torques alone) with the 0.1-s vision timeout, 29/40 with
-    # 0.25 s (215/300 over the full envelope), docs/robustness.md; the bar is 38/40
+    # 0.25 s (215/300 over the full envelope), 30/40 with the integral action R13 (228/300),
+    # docs/robustness.md; the bar is 38/40
     assert _rate(mine) >= 0.65, info
     assert _rate(mine) > _rate(base) + 0.3, info
 

@@ -222,7 +222,9 @@ fn builtin_metrics_match_the_pre_refactor_values() {
         // The printed law's 0.26737021979547637 px (max |τ| 17.069100697051482) was recorded on a
         // plant without joint limits; with joint_6 stopped at its limit it ends at 14.8 px.
         ("leite-translation/printed", None, 14.813948164100905, 39.0),
-        ("leite-translation", None, 0.1762053236341818, 39.0),
+        // The robust law with the integral action R13 (integral_ratio = 1); 0.1762053236341818 px
+        // before it.
+        ("leite-translation", None, 0.10952853112838477, 39.0),
     ] {
         let (mut s, urdf) = if name == "leite-translation/printed" {
             printed_leite()

@@ -210,6 +210,16 @@ pub struct LeiteConfig {
     /// Robust law: window (s) of the initial scale identification (0: off).
     #[serde(default = "d_scale_id_s")]
     pub scale_id_s: f64,
+    /// Robust law: integral action on the centroid error, gain relative to `K_xy²/4` (0: off),
+    /// and its limit (px/s).
+    #[serde(default)]
+    pub integral_ratio: f64,
+    #[serde(default = "d_integral_limit")]
+    pub integral_limit: f64,
+}
+
+fn d_integral_limit() -> f64 {
+    RobustGains::default().integral_limit
 }
 
 fn validate(c: &LeiteConfig) -> Result<()> {
@@ -343,6 +353,8 @@ fn build(ctx: &BuildContext<'_>, table: &toml::Table) -> Result<Box<dyn Servo>> 
             joint_limits,
             u_max: g.u_max,
             scale_id_s: g.scale_id_s,
+            integral_ratio: g.integral_ratio,
+            integral_limit: g.integral_limit,
         },
     };
     let reg = ModelRegressor::new(model.clone(), SVector::from(URDF_SIGN))?;

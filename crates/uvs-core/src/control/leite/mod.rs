@@ -130,11 +130,14 @@ impl LeiteGains {
             r.limit_margin,
             r.u_max,
             r.scale_id_s,
+            r.integral_ratio,
+            r.integral_limit,
         ];
         check_finite("gains.robust", &vals)?;
         if vals.iter().any(|v| *v < 0.0)
             || r.param_ratio <= 1.0
             || r.pinv_eps_rel <= 0.0
+            || r.integral_limit <= 0.0
             || r.joint_limits
                 .iter()
                 .any(|[lo, hi]| lo.is_nan() || hi.is_nan() || lo > hi)
@@ -142,7 +145,7 @@ impl LeiteGains {
             return Err(UvsError::Domain {
                 arg: "gains.robust",
                 reason: "robust gains must be non-negative, param_ratio > 1, pinv_eps_rel > 0, \
-                         joint limits lo <= hi",
+                         integral_limit > 0, joint limits lo <= hi",
             });
         }
         Ok(())

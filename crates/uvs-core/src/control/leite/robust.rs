@@ -76,6 +76,10 @@ pub struct RobustGains {
     pub u_max: f64,
     /// Window (s) of the initial scale identification [`scale_from_motion`] (0: off).
     pub scale_id_s: f64,
+    /// R13: integral gain on the centroid error relative to `K_xy²/4` (0: off) and the limit
+    /// (px/s) of the integral term, see [`centroid_integral`].
+    pub integral_ratio: f64,
+    pub integral_limit: f64,
 }
 
 impl Default for RobustGains {
@@ -99,6 +103,8 @@ impl Default for RobustGains {
             joint_limits: [[f64::NEG_INFINITY, f64::INFINITY]; 4],
             u_max: 1.0,
             scale_id_s: 0.5,
+            integral_ratio: 0.0,
+            integral_limit: 20.0,
         }
     }
 }
@@ -358,6 +364,35 @@ pub fn innovation_gate(
     nu <= thr && area_ok
 }
 
+/// R13 (theory.md § Robust, "R13 integral action"): the centroid part of the commanded feature
+/// velocity gains an integral of its error, `v_xy = ṗ_vd,xy − K_xy e_xy − K_i z`, `ż = e_xy`,
+/// with `K_i,j = r·K_xy,j²/4` (r = 1: critically damped error dynamics `ë + K ė + K_i e = 0`)
+/// and each `|K_i,j z_j|` clamped at `limit` (anti-windup). Integrates `z` by `e·dt` and returns
+/// the term `K_i z` to subtract.
+pub fn centroid_integral(
+    z: &mut Vector2<f64>,
+    e_xy: &Vector2<f64>,
+    dt: f64,
+    k_xy: &Vector2<f64>,
+    ratio: f64,
+    limit: f64,
+) -> Vector2<f64> {
+    if !(ratio > 0.0) {
+        return Vector2::zeros();
+    }
+    let mut out = Vector2::zeros();
+    for j in 0..2 {
+        let ki = ratio * k_xy[j] * k_xy[j] / 4.0;
+        if !(ki > 0.0) {
+            continue;
+        }
+        let zmax = limit / ki;
+        z[j] = (z[j] + e_xy[j] * dt).clamp(-zmax, zmax);
+        out[j] = ki * z[j];
+    }
+    out
+}
+
 /// R8 (theory.md § Robust, "R8 reference transition"): the tracked reference
 /// `p_vd'(t) = p_vd(t) + δ e^{−(t−t₀)/T}`, `ṗ_vd' = ṗ_vd − (δ/T) e^{−(t−t₀)/T}`, with
 /// `δ = p_v(t₀) − p_vd(t₀)` the offset at (re)acquisition: it starts at the measured features and
@@ -469,6 +504,8 @@ pub struct RobustState {
     pub id_count: u32,
     pub id_started: bool,
     pub id_done: bool,
+    /// R13: the integral of the centroid error.
+    pub z_xy: Vector2<f64>,
     hist_t: [f64; THETA_HISTORY],
     hist_q: [Vector4<f64>; THETA_HISTORY],
     hist_head: usize,
@@ -493,6 +530,7 @@ impl RobustState {
             gated_in: 0,
             was_ok: false,
             need_reacquire: true,
+            z_xy: Vector2::zeros(),
             id_t0: 0.0,
             id_p0: Vector3::zeros(),
             id_pred: Vector3::zeros(),
@@ -703,8 +741,20 @@ impl<R: SlotineLiRegressor<4>> LeiteController<R> {
                     }
                     st.lambda2 = l2;
                     let e = p_v_hat - r.p_vd;
-                    let v =
-                        r.dp_vd - Vector3::new(g.k_xy[0] * e[0], g.k_xy[1] * e[1], g.k_a * e[2]);
+                    let zi = centroid_integral(
+                        &mut rs.z_xy,
+                        &Vector2::new(e[0], e[1]),
+                        dt,
+                        &Vector2::new(g.k_xy[0], g.k_xy[1]),
+                        rg.integral_ratio,
+                        rg.integral_limit,
+                    );
+                    let v = r.dp_vd
+                        - Vector3::new(
+                            g.k_xy[0] * e[0] + zi[0],
+                            g.k_xy[1] * e[1] + zi[1],
+                            g.k_a * e[2],
+                        );
                     let mut u = pinv * v;
                     let act = limit_activation(theta, &rg.joint_limits, rg.limit_margin);
                     if let Some((k, phi_d)) = g.pitch_task {
@@ -1095,5 +1145,36 @@ mod tests {
         let v = joint_limit_velocity(&Vector4::new(0.0, 1.9, -1.9, 1.0), &lim, 0.35, 2.0);
         assert_eq!(v[0], 0.0);
         assert!(v[1] < 0.0 && v[2] > 0.0 && v[3] == 0.0);
+    }
+
+    /// R13: `K_i z` with `K_i,j = r K_xy,j²/4`, `z += e dt`, each `|K_i,j z_j|` clamped at the
+    /// limit; off (zero, z untouched) for r = 0.
+    #[test]
+    fn centroid_integral_is_the_clamped_scaled_integral() {
+        let k = Vector2::new(12.0, 8.0);
+        let e = Vector2::new(2.0, -1.0);
+        let mut z = Vector2::zeros();
+        assert_eq!(
+            centroid_integral(&mut z, &e, 0.01, &k, 0.0, 20.0),
+            Vector2::zeros()
+        );
+        assert_eq!(z, Vector2::zeros());
+        let out = centroid_integral(&mut z, &e, 0.01, &k, 1.0, 20.0);
+        assert!(
+            (out - Vector2::new(36.0 * 0.02, 16.0 * -0.01)).norm() < 1e-12,
+            "{out:?}"
+        );
+        let out = centroid_integral(&mut z, &e, 0.01, &k, 1.0, 20.0);
+        assert!((out - Vector2::new(36.0 * 0.04, 16.0 * -0.02)).norm() < 1e-12);
+        let ki = Vector2::new(0.5 * 36.0, 0.5 * 16.0);
+        let mut z2 = Vector2::zeros();
+        centroid_integral(&mut z2, &e, 0.01, &k, 0.5, 20.0);
+        assert!((z2 - e * 0.01).norm() < 1e-15);
+        for _ in 0..100_000 {
+            centroid_integral(&mut z2, &e, 0.01, &k, 0.5, 20.0);
+        }
+        let out = centroid_integral(&mut z2, &e, 0.01, &k, 0.5, 20.0);
+        assert!((out - Vector2::new(20.0, -20.0)).norm() < 1e-9, "{out:?}");
+        assert!((z2[0] * ki[0] - 20.0).abs() < 1e-9);
     }
 }

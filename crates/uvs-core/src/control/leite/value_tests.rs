@@ -469,6 +469,16 @@ fn leite_gains_validate_rejects_each_rule() {
     check("robust.u_max", |g, v| g.robust.u_max = v, &neg);
     check("robust.scale_id_s", |g, v| g.robust.scale_id_s = v, &neg);
     check(
+        "robust.integral_ratio",
+        |g, v| g.robust.integral_ratio = v,
+        &neg,
+    );
+    check(
+        "robust.integral_limit",
+        |g, v| g.robust.integral_limit = v,
+        &[0.0, -1.0, f64::NAN, f64::INFINITY],
+    );
+    check(
         "robust.joint_limits lo > hi",
         |g, v| g.robust.joint_limits[2] = [v, 0.0],
         &[0.1],
