@@ -377,13 +377,13 @@ pub fn centroid_integral(
     ratio: f64,
     limit: f64,
 ) -> Vector2<f64> {
-    if !(ratio > 0.0) {
+    if ratio.is_nan() || ratio <= 0.0 {
         return Vector2::zeros();
     }
     let mut out = Vector2::zeros();
     for j in 0..2 {
         let ki = ratio * k_xy[j] * k_xy[j] / 4.0;
-        if !(ki > 0.0) {
+        if ki.is_nan() || ki <= 0.0 {
             continue;
         }
         let zmax = limit / ki;
