@@ -661,6 +661,8 @@ fn sim_run<'py>(
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("ControllerError", m.py().get_type::<ControllerError>())?;
     m.add("RunInterrupted", m.py().get_type::<RunInterrupted>())?;
+    // The controllers' event counters, in the order of `Events::NAMES` (one list for Python).
+    m.add("EVENT_NAMES", Events::NAMES.to_vec())?;
     m.add_class::<PyScenario>()?;
     m.add_class::<SimController>()?;
     m.add_class::<SimMetrics>()?;

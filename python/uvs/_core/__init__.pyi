@@ -255,6 +255,8 @@ class WangLiuKinematics:
     def potential_state(self) -> tuple[float, float]: ...
 
 # --- sim (crates/uvs-py/src/sim.rs) ---
+EVENT_NAMES: list[str]
+
 class ControllerError(RuntimeError): ...
 
 class RunInterrupted(KeyboardInterrupt):

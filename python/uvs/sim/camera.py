@@ -723,18 +723,7 @@ class CameraStream:
         self.events: list[tuple[float, str]] = []
         self._visible: bool | None = None
         self._pool = None
-        if worker == "thread":
-            self._mirror = _Mirror(
-                world.description(),
-                spec,
-                self.renderer,
-                self._det_args,
-                self.window,
-                self.detect_window,
-            )
-            self.renderer = self._mirror.renderer
-            self._pool = concurrent.futures.ThreadPoolExecutor(max_workers=1)
-        elif worker == "process":
+        if worker in ("thread", "process"):
             args = (
                 world.description(),
                 spec,
@@ -743,7 +732,12 @@ class CameraStream:
                 self.window,
                 self.detect_window,
             )
-            self._pool = _WorkerProcesses(workers, args, spec.width, spec.height)
+            if worker == "thread":
+                self._mirror = _Mirror(*args)
+                self.renderer = self._mirror.renderer
+                self._pool = concurrent.futures.ThreadPoolExecutor(max_workers=1)
+            else:
+                self._pool = _WorkerProcesses(workers, args, spec.width, spec.height)
         self.camera = PinholeCamera(spec, renderer=self.renderer)
 
     # -------------------------------------------------------------------------------------

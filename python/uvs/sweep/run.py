@@ -29,6 +29,7 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
+from uvs import _core
 from uvs.sweep.envelope import (
     REJECT_CAUSES,
     Draw,
@@ -41,11 +42,7 @@ from uvs.sweep.envelope import (
 RMS_SUCCESS_PX = 1.0
 
 #: Event counters of the controller (uvs_core::control::servo::Events::NAMES), one column each.
-EVENT_NAMES = (
-    "frames_accepted", "frames_stale", "frames_future", "frames_outlier", "frames_invalid",
-    "vision_lost", "hold_steps", "regularised_steps", "projection_steps",
-    "adaptation_frozen_steps", "joint_samples_rejected", "joint_limit_steps", "barrier_steps",
-)  # fmt: skip
+EVENT_NAMES = tuple(_core.EVENT_NAMES)
 
 #: Columns that depend on the machine's timing, not on the draw (excluded from determinism).
 WALL_CLOCK_COLUMNS = ("wall_s", "realtime_factor")
@@ -537,8 +534,6 @@ def _urdf_text(sc: dict) -> str:
 def _rust_batch(jsons: list[str], urdfs: list[str], duration: float, threads: int) -> list:
     """One batch on the Rust plant; a batch the binding refuses (a scenario it cannot parse)
     falls back to one call per run so that only the bad runs become errors."""
-    from uvs import _core
-
     try:
         return _core.sim_run_batch(jsons, urdfs, duration, threads)
     except ValueError:

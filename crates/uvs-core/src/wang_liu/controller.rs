@@ -748,6 +748,8 @@ pub struct WangLiu {
     data: WangLiuData,
     theta_hat: Theta,
     theta0: Theta,
+    /// The sign of p(θ̂(0)) (eq. (26)), the side of the rank barrier the rank guard keeps (R10).
+    sign0: f64,
     robust: RobustParams,
     /// `z_min` of Ω (set at the first robust step, 0 before).
     z_min: f64,
@@ -813,6 +815,7 @@ impl WangLiu {
             data: WangLiuData::new(),
             theta_hat: theta0,
             theta0,
+            sign0: singularity_measure(&theta0).signum(),
             robust: RobustParams::default(),
             z_min: 0.0,
             noise: 0.0,
@@ -1133,17 +1136,22 @@ impl WangLiu {
                 proj = p;
                 moved
             };
-            let sign0 = singularity_measure(&self.theta0).signum();
             let (proj, cut) = if !self.robust.rank_guard {
                 (proj, false)
             } else {
-                rank_guard(&self.theta_hat, &proj, &self.model.potential, sign0, |a| {
-                    if self.info.eps > 0.0 {
-                        self.info.solve(a)
-                    } else {
-                        Some(a.component_div(&g.gamma))
-                    }
-                })
+                rank_guard(
+                    &self.theta_hat,
+                    &proj,
+                    &self.model.potential,
+                    self.sign0,
+                    |a| {
+                        if self.info.eps > 0.0 {
+                            self.info.solve(a)
+                        } else {
+                            Some(a.component_div(&g.gamma))
+                        }
+                    },
+                )
             };
             self.events.barrier_steps += u64::from(cut && d.grad_u_norm == 0.0);
             self.events.regularised_steps += u64::from(regularised);
@@ -1171,13 +1179,16 @@ impl WangLiu {
             self.z_min,
             4,
         );
-        let sign0 = singularity_measure(&self.theta0).signum();
         let (proj, cut) = if !self.robust.rank_guard {
             (proj, false)
         } else {
-            rank_guard(&self.theta_hat, &proj, &self.model.potential, sign0, |a| {
-                Some(a.component_div(&g.gamma))
-            })
+            rank_guard(
+                &self.theta_hat,
+                &proj,
+                &self.model.potential,
+                self.sign0,
+                |a| Some(a.component_div(&g.gamma)),
+            )
         };
         self.events.barrier_steps += u64::from(cut && d.grad_u_norm == 0.0);
         self.events.regularised_steps += u64::from(regularised);
