@@ -47,6 +47,7 @@ pub use pinv::{Pinv, PinvConfig};
 pub use potential::PotentialParams;
 pub use velocity::{
     AlphaBetaConfig, GateOutcome, ImagePointTracker, ImageVelocityEstimator, InnovationGate,
+    TrackerStart,
 };
 
 use nalgebra::{SMatrix, SVector};

@@ -942,16 +942,84 @@ fn estimator_tracks_a_circle_with_latency_and_gaps() {
 
 #[test]
 fn estimator_restarts_after_a_long_gap_and_needs_a_sample() {
-    let cfg = AlphaBetaConfig::default();
+    for start in [TrackerStart::Differences, TrackerStart::Rest] {
+        let cfg = AlphaBetaConfig {
+            start,
+            ..AlphaBetaConfig::default()
+        };
+        let mut tr = ImagePointTracker::default();
+        assert!(tr.estimate(&cfg, 0.0).is_err());
+        tr.update(&cfg, 0.0, &Vector2::new(1.0, 2.0)).unwrap();
+        let (y, v) = tr.estimate(&cfg, 0.01).unwrap();
+        assert_eq!((y, v), (Vector2::new(1.0, 2.0), Vector2::zeros()));
+        tr.update(&cfg, 0.01, &Vector2::new(1.1, 2.0)).unwrap();
+        let v = tr.estimate(&cfg, 0.01).unwrap().1;
+        // the two-point difference, or the steady-state gain β/dt on the innovation
+        let want = match start {
+            TrackerStart::Differences => 10.0,
+            TrackerStart::Rest => cfg.beta * 0.1 / 0.01,
+        };
+        assert!((v - Vector2::new(want, 0.0)).norm() < 1e-9, "{start:?}: {v}");
+        tr.update(&cfg, 1.0, &Vector2::new(5.0, 5.0)).unwrap();
+        assert_eq!(tr.samples(), 1);
+    }
+}
+
+/// The start of a tracker on a point at rest seen with 0.7 px noise at 120 Hz, read 20 ms
+/// after each capture (one frame period plus latency), over its first 30 frames: from rest
+/// the extrapolated position stays within a few σ of the truth; from finite differences the
+/// three-point acceleration (σ_a ≈ √6·σ/h²) makes it run tens of pixels away — the kick of
+/// issue 10's envelope that the `Rest` start removes. Noise-free, both starts are exact on a
+/// still point, and from rest the tracker locks onto a moving point within a second.
+#[test]
+fn tracker_started_from_rest_does_not_amplify_the_first_frames_noise() {
+    let h = 1.0 / 120.0;
+    let truth = Vector2::new(300.0, 200.0);
+    let worst = |start: TrackerStart, sigma: f64, seed: u64| -> (f64, f64) {
+        let cfg = AlphaBetaConfig {
+            start,
+            ..AlphaBetaConfig::fading_memory(0.9, 0.1, 0.1)
+        };
+        let mut rng = Rng(seed);
+        let mut tr = ImagePointTracker::default();
+        let (mut ep, mut ev) = (0.0f64, 0.0f64);
+        for f in 0..30 {
+            let t = f as f64 * h;
+            // uniform noise of standard deviation sigma per coordinate
+            let a = sigma * 3f64.sqrt();
+            let y = truth + Vector2::new(rng.uniform(-a, a), rng.uniform(-a, a));
+            tr.update(&cfg, t, &y).unwrap();
+            let (yh, vh) = tr.estimate(&cfg, t + 0.02).unwrap();
+            ep = ep.max((yh - truth).norm());
+            ev = ev.max(vh.norm());
+        }
+        (ep, ev)
+    };
+    let (mut rest_p, mut diff_p, mut rest_v) = (0.0f64, 0.0f64, 0.0f64);
+    for seed in 1..=20 {
+        let (p, v) = worst(TrackerStart::Rest, 0.7, seed);
+        rest_p = rest_p.max(p);
+        rest_v = rest_v.max(v);
+        diff_p = diff_p.max(worst(TrackerStart::Differences, 0.7, seed).0);
+    }
+    eprintln!("first 30 frames, worst of 20: rest {rest_p:.2} px ({rest_v:.1} px/s), differences {diff_p:.2} px");
+    assert!(rest_p < 3.0, "from rest: {rest_p} px");
+    assert!(rest_v < 60.0, "from rest: {rest_v} px/s");
+    assert!(diff_p > 10.0, "from differences: {diff_p} px (the test must discriminate)");
+    for start in [TrackerStart::Rest, TrackerStart::Differences] {
+        assert!(worst(start, 0.0, 1).0 < 1e-12);
+    }
+    // From rest onto a point moving at 60 px/s: the velocity is learnt within a second.
+    let cfg = AlphaBetaConfig::fading_memory(0.9, 0.1, 0.1);
     let mut tr = ImagePointTracker::default();
-    assert!(tr.estimate(&cfg, 0.0).is_err());
-    tr.update(&cfg, 0.0, &Vector2::new(1.0, 2.0)).unwrap();
-    let (y, v) = tr.estimate(&cfg, 0.01).unwrap();
-    assert_eq!((y, v), (Vector2::new(1.0, 2.0), Vector2::zeros()));
-    tr.update(&cfg, 0.01, &Vector2::new(1.1, 2.0)).unwrap();
-    assert!((tr.estimate(&cfg, 0.01).unwrap().1 - Vector2::new(10.0, 0.0)).norm() < 1e-9);
-    tr.update(&cfg, 1.0, &Vector2::new(5.0, 5.0)).unwrap();
-    assert_eq!(tr.samples(), 1);
+    for f in 0..120 {
+        let t = f as f64 * h;
+        tr.update(&cfg, t, &(truth + Vector2::new(60.0 * t, 0.0))).unwrap();
+    }
+    let t = 119.0 * h;
+    let (yh, vh) = tr.estimate(&cfg, t).unwrap();
+    assert!((yh - truth - Vector2::new(60.0 * t, 0.0)).norm() < 0.05, "{yh}");
+    assert!((vh - Vector2::new(60.0, 0.0)).norm() < 0.5, "{vh}");
 }
 
 #[test]

@@ -9,7 +9,7 @@ use super::kernels::*;
 use super::pinv::PinvConfig;
 use super::potential::*;
 use super::tests::{random_scene, Rng};
-use super::velocity::{AlphaBetaConfig, InnovationGate};
+use super::velocity::{AlphaBetaConfig, InnovationGate, TrackerStart};
 use super::*;
 use crate::error::UvsError;
 
@@ -506,6 +506,7 @@ fn estimator_and_gate_validate_reject_each_rule() {
         gamma: 0.1,
         max_gap: 0.2,
         max_extrapolation: 0.1,
+        start: TrackerStart::Rest,
     };
     assert!(base.validate().is_ok());
     let mut edge = base;

@@ -9,8 +9,10 @@
 //!   can vary (missing frames are simply a longer `dt`):
 //!   `ŷ⁻ = ŷ + v̂ dt + â dt²/2`, `v̂⁻ = v̂ + â dt`, `r = y − ŷ⁻`,
 //!   `ŷ = ŷ⁻ + α r`, `v̂ = v̂⁻ + (β/dt) r`, `â = â + (2γ/dt²) r`.
-//!   The first sample sets `ŷ` (velocity 0), the second a two-point finite difference of the
-//!   velocity, the third of the acceleration; a gap longer than `max_gap` restarts the tracker.
+//!   The first sample sets `ŷ`; how the velocity and acceleration start is
+//!   [`TrackerStart`]: from rest (`v̂ = â = 0`, the steady-state gains from the second sample
+//!   on; the default) or from two- and three-point finite differences. A gap longer than
+//!   `max_gap` restarts the tracker.
 //! * [`ImagePointTracker::estimate`] extrapolates to the controller time `t` (τ = t − t_capture):
 //!   `ŷ(t) = ŷ + v̂ τ + â τ²/2`, `ẏ̂(t) = v̂ + â τ`, which compensates the latency and fills the
 //!   controller periods between frames. Older than `max_extrapolation` is an error (stale).
@@ -25,6 +27,26 @@ use nalgebra::Vector2;
 use super::K_MAX;
 use crate::error::{check_finite, check_len, Result, UvsError};
 
+/// How an [`ImagePointTracker`] starts (at its first sample and after each restart).
+///
+/// `Differences` takes the velocity from the first two samples and the acceleration from the
+/// first three: exact for noise-free polynomial motion, but with pixel noise σ at frame
+/// interval `h` the start-up acceleration has a standard deviation of about `√6·σ/h²`
+/// (≈ 25,000 px/s² for σ = 0.7 px at 120 Hz), which the extrapolation to the controller time
+/// turns into a position error growing as `âτ²/2` and which the innovation gate then takes for
+/// the truth (later frames rejected as outliers). `Rest` starts from `v̂ = â = 0`, the state of
+/// an arm at rest, and runs the steady-state gains from the second sample on: the start-up
+/// transient is then that of the filter (a few `1/(1 − ξ)` frames) and its noise gain is the
+/// steady-state one (issue 10: the first-frame velocity kick of `wang-liu-circle`'s envelope).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum TrackerStart {
+    /// `v̂ = â = 0` at the first sample, steady-state gains from the second.
+    #[default]
+    Rest,
+    /// Two-point velocity at the second sample, three-point acceleration at the third.
+    Differences,
+}
+
 /// Gains and time limits of the alpha–beta–gamma trackers.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct AlphaBetaConfig {
@@ -38,6 +60,8 @@ pub struct AlphaBetaConfig {
     pub max_gap: f64,
     /// Extrapolating further than this (s) past the last capture is an error.
     pub max_extrapolation: f64,
+    /// How the tracker starts (and restarts).
+    pub start: TrackerStart,
 }
 
 impl Default for AlphaBetaConfig {
@@ -56,6 +80,7 @@ impl AlphaBetaConfig {
             gamma: 0.5 * c * c * c,
             max_gap,
             max_extrapolation,
+            start: TrackerStart::Rest,
         }
     }
 
@@ -67,6 +92,7 @@ impl AlphaBetaConfig {
             gamma: 0.0,
             max_gap,
             max_extrapolation,
+            start: TrackerStart::Rest,
         }
     }
 
@@ -103,7 +129,8 @@ pub struct ImagePointTracker {
     t: f64,
     count: u32,
     /// Running mean of the squared innovation per coordinate, `E[r²]/2` of the 2-vector
-    /// (exponential window of [`INNOVATION_WINDOW`] frames, from the fourth sample on).
+    /// (exponential window of [`INNOVATION_WINDOW`] frames, from the first full prediction on:
+    /// the second sample from rest, the fourth from differences; see [`TrackerStart`]).
     r2: f64,
 }
 
@@ -144,10 +171,11 @@ impl ImagePointTracker {
             };
             return Ok(());
         }
-        if self.count == 1 {
+        let differences = cfg.start == TrackerStart::Differences;
+        if differences && self.count == 1 {
             self.v = (y - self.y) / dt;
             self.y = *y;
-        } else if self.count == 2 && cfg.gamma > 0.0 {
+        } else if differences && self.count == 2 && cfg.gamma > 0.0 {
             let v = (y - self.y) / dt;
             self.a = (v - self.v) / dt;
             self.v = v;
@@ -159,7 +187,11 @@ impl ImagePointTracker {
             self.y = pred + r * cfg.alpha;
             self.v = vpred + r * (cfg.beta / dt);
             self.a += r * (2.0 * cfg.gamma / (dt * dt));
-            let w = 1.0 / INNOVATION_WINDOW.min(f64::from(self.count - 2));
+            // The statistics start with the first innovation of a full prediction: the second
+            // sample from rest, the fourth (third without γ) from differences.
+            let first = if differences { 3 } else { 1 };
+            let w =
+                1.0 / INNOVATION_WINDOW.min(f64::from(self.count.saturating_sub(first - 1).max(1)));
             self.r2 += w * (0.5 * r.norm_squared() - self.r2);
         }
         self.t = t;
@@ -212,7 +244,8 @@ impl ImagePointTracker {
 
     /// RMS innovation per coordinate (px), the tracker's measured noise level: for white
     /// measurement noise of standard deviation σ the innovation variance is σ² plus the
-    /// variance of the one-frame prediction, so this bounds σ from above; 0 before four samples.
+    /// variance of the one-frame prediction, so this bounds σ from above; 0 before the first full
+    /// prediction.
     pub fn innovation_rms(&self) -> f64 {
         self.r2.max(0.0).sqrt()
     }

@@ -12,7 +12,8 @@ use crate::sim::camera::PinholeCamera;
 use crate::wang_liu::{
     m_from_theta, potential::singularity_measure, regressor_w, theta_from_m, AdaptiveLaw,
     AlphaBetaConfig, Dims, ImageVelocityEstimator, InnovationGate, JointVector, PinvConfig,
-    PotentialParams, RobustParams, Theta, WangLiu, WangLiuGains, WangLiuModel, N_THETA,
+    PotentialParams, RobustParams, Theta, TrackerStart, WangLiu, WangLiuGains, WangLiuModel,
+    N_THETA,
 };
 use nalgebra::{Matrix3, Matrix3x4, Rotation3, Vector2, Vector3};
 use serde::{Deserialize, Serialize};
@@ -57,6 +58,9 @@ fn default_hold_gain() -> f64 {
 }
 fn default_xi() -> f64 {
     0.6
+}
+fn default_tracker_start() -> String {
+    "rest".to_string()
 }
 fn default_null_gain() -> f64 {
     0.5
@@ -135,6 +139,10 @@ pub struct WangLiuConfig {
     /// Image-velocity tracker memory ξ of the fading-memory α–β filter.
     #[serde(default = "default_xi")]
     pub velocity_xi: f64,
+    /// How both image trackers start and restart: `"rest"` (default: v̂ = â = 0) or
+    /// `"differences"` (finite differences of the first samples) — [`TrackerStart`].
+    #[serde(default = "default_tracker_start")]
+    pub tracker_start: String,
     #[serde(default = "default_timeout")]
     pub sample_timeout: f64,
     /// Gain of the joint-centring null-space task (redundant arms only; 0 disables it).
@@ -184,6 +192,15 @@ fn default_offset_prior_ratio() -> f64 {
     RobustParams::default().offset_prior_ratio
 }
 
+/// The [`TrackerStart`] named by `controller.tracker_start`.
+fn tracker_start(name: &str) -> Option<TrackerStart> {
+    match name {
+        "rest" => Some(TrackerStart::Rest),
+        "differences" => Some(TrackerStart::Differences),
+        _ => None,
+    }
+}
+
 fn validate(c: &WangLiuConfig) -> Result<()> {
     let bad = |m: &str| Err(UvsError::Model(format!("scenario: controller.{m}")));
     if !matches!(c.points, 1 | 4) {
@@ -191,6 +208,9 @@ fn validate(c: &WangLiuConfig) -> Result<()> {
     }
     if !matches!(c.law.as_str(), "robust" | "implementable" | "printed") {
         return bad("law must be \"robust\", \"implementable\" or \"printed\"");
+    }
+    if tracker_start(&c.tracker_start).is_none() {
+        return bad("tracker_start must be \"rest\" or \"differences\"");
     }
     if !(c.integral_gain.is_finite()
         && c.integral_gain >= 0.0
@@ -386,8 +406,12 @@ fn build(ctx: &BuildContext<'_>, table: &toml::Table) -> Result<Box<dyn Servo>> 
     };
     let mut wl = WangLiu::new(wl_model, theta0)?;
     wl.set_robust(robust_params(&g))?;
+    let start = tracker_start(&g.tracker_start).unwrap_or_default();
     let vel = ImageVelocityEstimator::new(
-        AlphaBetaConfig::fading_memory(g.velocity_xi, g.sample_timeout, g.sample_timeout),
+        AlphaBetaConfig {
+            start,
+            ..AlphaBetaConfig::fading_memory(g.velocity_xi, g.sample_timeout, g.sample_timeout)
+        },
         k,
     )?;
     let null_space = (n > 2 * k && g.null_space_gain > 0.0)
@@ -415,7 +439,14 @@ fn build(ctx: &BuildContext<'_>, table: &toml::Table) -> Result<Box<dyn Servo>> 
         ctl.set_hold_gain(g.hold_gain)?;
         ctl.set_integral(g.integral_gain, g.integral_limit)?;
         ctl.set_adaptation_estimator(ImageVelocityEstimator::new(
-            AlphaBetaConfig::fading_memory(g.adapt_velocity_xi, g.sample_timeout, g.sample_timeout),
+            AlphaBetaConfig {
+                start,
+                ..AlphaBetaConfig::fading_memory(
+                    g.adapt_velocity_xi,
+                    g.sample_timeout,
+                    g.sample_timeout,
+                )
+            },
             k,
         )?);
     }
@@ -594,6 +625,8 @@ mod tests {
             ("integral_gain", Float(0.0)),
             ("integral_gain", Float(8.0)),
             ("rank_guard", toml::Value::Boolean(false)),
+            ("tracker_start", S("rest".into())),
+            ("tracker_start", S("differences".into())),
         ] {
             assert!(with(k, v.clone()).is_ok(), "{k} = {v} refused");
         }
@@ -601,6 +634,8 @@ mod tests {
             ("points", Integer(2)),
             ("points", Integer(0)),
             ("law", S("gradient".into())),
+            ("tracker_start", S("Rest".into())),
+            ("tracker_start", S("".into())),
             ("barrier_ratio", Float(0.0)),
             ("barrier_ratio", Float(1.0)),
             ("barrier_ratio", Float(f64::NAN)),
