@@ -67,8 +67,8 @@ def test_wang_liu_robust_law_never_aborts_across_its_default_envelope(tmp_path):
     mine, base = _run(tmp_path, env, "wang-liu")
     info = f"{_describe('wang-liu', mine)}; {_describe('ibvs-uncalibrated', base)}"
     assert all(r["status"] == "ok" for r in mine), info
-    # measured 37/40 at seed 1 with the integral action R11 (257/300 over the full envelope,
-    # docs/robustness.md; 34/40 with the offset prior R9a alone, 19/40-class rates before it);
-    # the bar is 38/40
-    assert _rate(mine) >= 0.85, info
+    # measured 40/40 at seed 1 with the trackers started from rest, ξ = 0.9 (R12; 285/300 over
+    # the full envelope, docs/robustness.md); 37/40 with the integral action R11 (257/300), 34/40
+    # with the offset prior R9a alone, 19/40-class rates before it. The bar is 38/40.
+    assert _rate(mine) >= 0.95, info
     assert _rate(mine) > _rate(base) + 0.4, info
