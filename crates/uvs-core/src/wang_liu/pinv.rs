@@ -118,6 +118,41 @@ fn gram_eigen_padded(
     SymmetricEigen::try_new(*g, f64::EPSILON, 1000).map(|e| (e.eigenvalues, e.eigenvectors))
 }
 
+/// Relative margin (of `tr G`) added to the damping-band shift of the Cholesky band test: far
+/// above the backward error of a Cholesky factorisation of an `m ≤ 7` Gram matrix
+/// (`≈ m² ε tr G`) and of the eigenvalues the eigen path would compute (`≈ ε λ_max`).
+const BAND_TEST_MARGIN: f64 = 1e-12;
+
+/// Lower Cholesky factor `L` (`L Lᵀ = A − shift·I`) of the used `m×m` block of `a`, written into
+/// the block of `l`; `false` as soon as a pivot is not positive (the shifted block is not
+/// positive definite, or not finite). Plain loops, fixed storage: no allocation, no panic.
+fn cholesky_shifted(
+    a: &SMatrix<f64, N_MAX, N_MAX>,
+    m: usize,
+    shift: f64,
+    l: &mut SMatrix<f64, N_MAX, N_MAX>,
+) -> bool {
+    for j in 0..m.min(N_MAX) {
+        let mut d = a[(j, j)] - shift;
+        for k in 0..j {
+            d -= l[(j, k)] * l[(j, k)];
+        }
+        if !d.is_finite() || d <= 0.0 {
+            return false;
+        }
+        let djj = d.sqrt();
+        l[(j, j)] = djj;
+        for i in j + 1..m.min(N_MAX) {
+            let mut s = a[(i, j)];
+            for k in 0..j {
+                s -= l[(i, k)] * l[(j, k)];
+            }
+            l[(i, j)] = s / djj;
+        }
+    }
+    true
+}
+
 /// Regularisation settings of [`Pinv`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PinvConfig {
@@ -160,6 +195,14 @@ impl PinvConfig {
 /// creating, factoring and solving allocate nothing.
 #[derive(Debug, Clone)]
 pub struct Pinv {
+    /// Cholesky band test passed: `G = L Lᵀ` with every eigenvalue above the damping band, so
+    /// `μ² = 0`, nothing is dropped and `G⁻¹` is applied by two triangular solves with `chol`.
+    fast: bool,
+    /// The lower Cholesky factor of the used Gram block (valid when `fast`).
+    chol: SMatrix<f64, N_MAX, N_MAX>,
+    /// The padded Gram matrix of the last factorisation (for [`Pinv::sigma_ratio`] after the
+    /// fast path, which computes no eigenvalues).
+    gram: SMatrix<f64, N_MAX, N_MAX>,
     evals: SVector<f64, N_MAX>,
     evecs: SMatrix<f64, N_MAX, N_MAX>,
     /// Eigen-directions dropped as structurally null (see the module doc).
@@ -182,6 +225,9 @@ impl Pinv {
     /// An empty factorisation (factor before solving).
     pub fn new() -> Self {
         Self {
+            fast: false,
+            chol: SMatrix::zeros(),
+            gram: SMatrix::zeros(),
             evals: SVector::zeros(),
             evecs: SMatrix::zeros(),
             dropped: [false; N_MAX],
@@ -196,7 +242,24 @@ impl Pinv {
 
     /// Wang & Liu eqs. (15)–(16): factor `Q̂` (top-left 2k×n block of `q`). Errors with
     /// `Singular` when `Q̂` is zero, non-finite or numerically rank deficient.
+    ///
+    /// Away from the damping band (the usual case) no eigenvalue is computed: when the Cholesky
+    /// factorisation of `G − (β² + 10⁻¹²) tr(G) I` succeeds (`β` = `damping_band`), every
+    /// eigenvalue of `G` exceeds `β² tr G ≥ β² λ_max`, so `μ² = 0`, no direction is dropped,
+    /// `Q̂` is not singular, and `G⁻¹` is applied through the Cholesky factor of `G` itself.
+    /// Otherwise (inside the band, or `m ≤ 2`) the eigen-decomposition path below runs.
     pub fn factor(&mut self, q: &QMatrix, dims: Dims, cfg: &PinvConfig) -> Result<()> {
+        self.factor_with(q, dims, cfg, true)
+    }
+
+    /// [`Pinv::factor`], with the Cholesky band test allowed or not (tests compare both paths).
+    fn factor_with(
+        &mut self,
+        q: &QMatrix,
+        dims: Dims,
+        cfg: &PinvConfig,
+        allow_fast: bool,
+    ) -> Result<()> {
         let rows = dims.rows();
         let n = dims.n();
         let tall = rows >= n;
@@ -232,6 +295,25 @@ impl Pinv {
         for a in m..N_MAX {
             g[(a, a)] = 2.0 * trace;
         }
+        if allow_fast && m >= 3 {
+            let shift = (cfg.damping_band * cfg.damping_band + BAND_TEST_MARGIN) * trace;
+            let mut scratch = SMatrix::<f64, N_MAX, N_MAX>::zeros();
+            if cholesky_shifted(&g, m, shift, &mut scratch)
+                && cholesky_shifted(&g, m, 0.0, &mut self.chol)
+            {
+                self.fast = true;
+                self.gram = g;
+                self.mu2 = 0.0;
+                self.dropped = [false; N_MAX];
+                self.m = m;
+                self.tall = tall;
+                self.rows = rows;
+                self.n = n;
+                self.sigma_ratio = f64::NAN;
+                return Ok(());
+            }
+        }
+        self.fast = false;
         let eig = gram_eigen(&g, m)?;
         // The eigen-directions of the used block, and which of them the structural rank drops.
         let mut used = [false; N_MAX];
@@ -297,9 +379,24 @@ impl Pinv {
         Ok(())
     }
 
-    /// `σ_min/σ_max` of the last factored `Q̂`.
+    /// `σ_min/σ_max` of the last factored `Q̂`. After the Cholesky path of [`Pinv::factor`] it
+    /// is computed here, from the stored Gram matrix by the same eigen-decomposition the other
+    /// path uses (the same value, bit for bit; NaN if that decomposition fails).
     pub fn sigma_ratio(&self) -> f64 {
-        self.sigma_ratio
+        if !self.fast {
+            return self.sigma_ratio;
+        }
+        let Ok((vals, _)) = gram_eigen(&self.gram, self.m) else {
+            return f64::NAN;
+        };
+        let mut lmin = f64::INFINITY;
+        let mut lmax = 0.0f64;
+        for j in 0..self.m.min(N_MAX) {
+            let l = vals[j].max(0.0);
+            lmin = lmin.min(l);
+            lmax = lmax.max(l);
+        }
+        (lmin / lmax).sqrt()
     }
 
     /// The damping `μ²` in use (0 away from singularity).
@@ -314,6 +411,25 @@ impl Pinv {
 
     fn gram_inv_apply(&self, v: &SVector<f64, N_MAX>) -> SVector<f64, N_MAX> {
         let mut out = SVector::<f64, N_MAX>::zeros();
+        if self.fast {
+            // G⁻¹v = L⁻ᵀ L⁻¹ v: forward then backward substitution on the used block.
+            let m = self.m.min(N_MAX);
+            for i in 0..m {
+                let mut s = v[i];
+                for k in 0..i {
+                    s -= self.chol[(i, k)] * out[k];
+                }
+                out[i] = s / self.chol[(i, i)];
+            }
+            for i in (0..m).rev() {
+                let mut s = out[i];
+                for k in i + 1..m {
+                    s -= self.chol[(k, i)] * out[k];
+                }
+                out[i] = s / self.chol[(i, i)];
+            }
+            return out;
+        }
         // The used directions are the first m ([`gram_eigen`]); the padded ones are unit
         // vectors outside the used block and contribute nothing.
         for j in 0..self.m {
@@ -487,5 +603,84 @@ mod tests {
                 );
             }
         }
+    }
+
+    /// The Cholesky band test of [`Pinv::factor`] against the eigen-decomposition path on the
+    /// same `Q̂`: outside the damping band both give `μ² = 0` and the same `σ_min/σ_max` (bit for
+    /// bit), and `Q̂⁺ b`, `Π v` agree to `1e-10` relative (the two factorisations of a Gram
+    /// matrix of condition number up to `10⁶` round differently); inside the band the fast path
+    /// is never taken, so everything is bit-identical. Every shape `k = 1..4`, `n = 1..7`, well
+    /// and badly scaled columns, and matrices pushed into the band.
+    #[test]
+    fn cholesky_band_test_equals_the_eigen_path() {
+        use super::super::Dims;
+        let mut seed = 0x9e37_79b9_7f4a_7c15u64;
+        let mut rnd = || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        };
+        let cfg = PinvConfig::default();
+        let (mut n_fast, mut n_band, mut worst) = (0, 0, 0.0f64);
+        for k in 1..=4 {
+            for n in 1..=N_MAX {
+                let dims = Dims::new(k, n).unwrap();
+                let rows = dims.rows();
+                for trial in 0..40 {
+                    let mut q = QMatrix::zeros();
+                    for r in 0..rows {
+                        for c in 0..n {
+                            q[(r, c)] = rnd() * 10f64.powi((c as i32 % 3) * (trial % 3) - 1);
+                        }
+                    }
+                    if trial % 4 == 3 {
+                        // Push towards the band: one column (row) nearly a combination of others.
+                        let t = 10f64.powi(-(trial % 7));
+                        if rows >= n && n >= 2 {
+                            for r in 0..rows {
+                                q[(r, n - 1)] = q[(r, 0)] * 0.7 + q[(r, n - 1)] * t * 1e-3;
+                            }
+                        } else if rows >= 2 {
+                            for c in 0..n {
+                                q[(rows - 1, c)] = q[(0, c)] * 0.7 + q[(rows - 1, c)] * t * 1e-3;
+                            }
+                        }
+                    }
+                    let mut b = ImageVector::zeros();
+                    for r in 0..rows {
+                        b[r] = rnd();
+                    }
+                    let (mut fast, mut eig) = (Pinv::new(), Pinv::new());
+                    let rf = fast.factor_with(&q, dims, &cfg, true);
+                    let re = eig.factor_with(&q, dims, &cfg, false);
+                    assert_eq!(rf.is_ok(), re.is_ok(), "k={k} n={n} trial={trial}");
+                    if re.is_err() {
+                        continue;
+                    }
+                    assert!(!eig.fast);
+                    assert_eq!(fast.damping().to_bits(), eig.damping().to_bits());
+                    assert_eq!(fast.sigma_ratio().to_bits(), eig.sigma_ratio().to_bits());
+                    let (xf, xe) = (fast.solve(&q, &b), eig.solve(&q, &b));
+                    let (pf, pe) = (fast.apply_projector(&q, &b), eig.apply_projector(&q, &b));
+                    if fast.fast {
+                        n_fast += 1;
+                        assert!(eig.damping() == 0.0 && eig.sigma_ratio() >= cfg.damping_band);
+                        let ex = (xf - xe).norm() / xe.norm();
+                        let ep = (pf - pe).norm() / pe.norm().max(b.norm());
+                        worst = worst.max(ex).max(ep);
+                        assert!(ex <= 1e-10 && ep <= 1e-10, "k={k} n={n}: {ex:e} {ep:e}");
+                    } else {
+                        if dims.rows().min(n) >= 3 {
+                            n_band += 1;
+                        }
+                        assert_eq!(xf, xe);
+                        assert_eq!(pf, pe);
+                    }
+                }
+            }
+        }
+        assert!(n_fast > 300 && n_band > 10, "fast {n_fast}, band {n_band}");
+        println!("fast path {n_fast}, eigen path (m >= 3) {n_band}, worst relative {worst:e}");
     }
 }
