@@ -186,8 +186,9 @@ fn scenario_files_round_trip() {
 /// is therefore off here). leite-translation is left out since the Rust plant gained joint
 /// limits: its run reached joint_6 = -2.53 rad, beyond the limit the plant now enforces (rms
 /// 0.26737021979547637 px, max |τ| 17.069100697051482 N·m without limits). `wang-liu-circle` was
-/// recorded with `law = "printed"`, K4 = 100 and image trackers of ξ = 0.7 started from finite
-/// differences (`tracker_start = "differences"`, the only start then), so it is pinned with those;
+/// recorded with `law = "printed"`, K4 = 100, no null-space task and image trackers of ξ = 0.7
+/// started from finite differences (`tracker_start = "differences"`, the only start then), so it
+/// is pinned with those;
 /// the robust default has its own value below.
 #[test]
 fn builtin_metrics_match_the_pre_refactor_values() {
@@ -204,12 +205,13 @@ fn builtin_metrics_match_the_pre_refactor_values() {
         // with the plain Γ prior of 100 first-frame informations 0.43073752090950873 px; since
         // issue 10 the offset prior R9a and 10 first-frame informations, 0.3180926674890669 px
         // and max |τ| 13.918940977812582; then the integral action R11, λ_i = 8, 0.030231645813934924
-        // px and 13.926619606858578; since issue 10's tracker start from rest with ξ = 0.9.)
+        // px and 13.926619606858578; then issue 10's tracker start from rest with ξ = 0.9 (R12),
+        // 0.030444503336073053 px and 13.9272543400971; since then the posture task towards q0.)
         (
             "wang-liu-circle",
             None,
-            0.030444503336073053,
-            13.9272543400971,
+            0.029937390247542203,
+            14.415894371995327,
         ),
         (
             "ibvs-baseline",
@@ -240,7 +242,11 @@ fn builtin_metrics_match_the_pre_refactor_values() {
                 .unwrap()
                 .replace("law = \"robust\"", &format!("law = \"{law}\""))
                 .replace("velocity_xi = 0.9", "velocity_xi = 0.7")
-                .replace("tracker_start = \"rest\"", "tracker_start = \"differences\"")
+                .replace("null_space_gain = 3.0", "null_space_gain = 0.0")
+                .replace(
+                    "tracker_start = \"rest\"",
+                    "tracker_start = \"differences\"",
+                )
                 .replace("k4 = 10.0", "k4 = 100.0");
             s = Scenario::from_toml(&text).unwrap();
         }

@@ -20,6 +20,19 @@ fn load(law: &str) -> (Scenario, String) {
         // the printed law's regression terms feed into θ̂ (with K4 = 10 they stay below its
         // gradient term on this run and the printed law passes too).
         .replace("k4 = 10.0", "k4 = 100.0");
+    // The printed law is run as it was recorded (before issue 10's R12 and posture task): the
+    // ξ = 0.7 trackers started from finite differences and no null-space task. Its noisier ẏ
+    // is what drives the regression terms of (32) here; with the smoother trackers and the
+    // posture task of the default scenario it no longer exceeds the Euler term on this run.
+    let text = if law == "printed" {
+        text.replace(
+            "velocity_xi = 0.9",
+            "velocity_xi = 0.7\ntracker_start = \"differences\"",
+        )
+        .replace("null_space_gain = 3.0", "null_space_gain = 0.0")
+    } else {
+        text
+    };
     let s = Scenario::from_toml(&text).unwrap();
     let urdf = std::fs::read_to_string(root.join("python/uvs/robots/data/gen3_seed.urdf")).unwrap();
     (s, urdf)

@@ -249,6 +249,17 @@ impl NullSpaceTask {
         })
     }
 
+    /// The posture task: `H(q) = ½ Σ ((q − q_target)/r)²`, the same per-joint weights `1/r²`
+    /// as [`Self::from_limits`] but centred on `target` (e.g. the initial configuration, where
+    /// the scene was set up and the target is seen well) instead of the middle of each range.
+    pub fn toward(gain: f64, target: &[f64], limits: &[dynamics::JointLimits]) -> Result<Self> {
+        let mut task = Self::from_limits(gain, limits)?;
+        check_len("null_space target", task.n, target.len())?;
+        check_finite("null_space target", target)?;
+        task.mid[..task.n].copy_from_slice(target);
+        Ok(task)
+    }
+
     fn check(&self, n: usize) -> Result<()> {
         check_len("null_space", n, self.n)
     }
@@ -399,6 +410,45 @@ pub fn saturate<const N: usize>(tau: &mut SVector<f64, N>, limits: &SVector<f64,
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The posture task is the gradient of `½Σ((q − q_target)/r)²` scaled by `−k`, with the
+    /// range weights of the centring task (π for a continuous joint), and refuses a target of
+    /// the wrong length or with a non-finite entry.
+    #[test]
+    fn null_space_task_toward_a_target_is_the_weighted_gradient() {
+        let lim = |lower: f64, upper: f64| dynamics::JointLimits {
+            lower,
+            upper,
+            effort: 10.0,
+            velocity: 1.0,
+        };
+        let limits = [
+            lim(-2.0, 2.0),
+            lim(-1.0, 3.0),
+            lim(f64::NEG_INFINITY, f64::INFINITY),
+        ];
+        let target = [0.5, -0.25, 1.0];
+        let task = NullSpaceTask::toward(3.0, &target, &limits).unwrap();
+        let q = [1.0, 0.75, -2.0];
+        let mut out = [0.0; 3];
+        task.velocity(&q, &mut out);
+        let pi2 = std::f64::consts::PI * std::f64::consts::PI;
+        let want = [-3.0 * 0.5 / 4.0, -3.0 * 1.0 / 4.0, -3.0 * -3.0 / pi2];
+        for (o, w) in out.iter().zip(want) {
+            assert!((o - w).abs() < 1e-15, "{out:?} vs {want:?}");
+        }
+        // at the target it is zero; the centring task pulls towards the middle instead
+        task.velocity(&target, &mut out);
+        assert_eq!(out, [0.0; 3]);
+        let centre = NullSpaceTask::from_limits(3.0, &limits).unwrap();
+        centre.velocity(&target, &mut out);
+        assert!(
+            (out[0] + 3.0 * 0.5 / 4.0).abs() < 1e-15 && (out[1] - 3.0 * 1.25 / 4.0).abs() < 1e-15
+        );
+        assert!(NullSpaceTask::toward(3.0, &target[..2], &limits).is_err());
+        assert!(NullSpaceTask::toward(3.0, &[0.0, f64::NAN, 0.0], &limits).is_err());
+        assert!(NullSpaceTask::toward(-1.0, &target, &limits).is_err());
+    }
 
     #[test]
     fn pinv_is_exact_away_from_singularity_and_bounded_near_it() {

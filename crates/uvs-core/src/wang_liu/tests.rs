@@ -959,7 +959,10 @@ fn estimator_restarts_after_a_long_gap_and_needs_a_sample() {
             TrackerStart::Differences => 10.0,
             TrackerStart::Rest => cfg.beta * 0.1 / 0.01,
         };
-        assert!((v - Vector2::new(want, 0.0)).norm() < 1e-9, "{start:?}: {v}");
+        assert!(
+            (v - Vector2::new(want, 0.0)).norm() < 1e-9,
+            "{start:?}: {v}"
+        );
         tr.update(&cfg, 1.0, &Vector2::new(5.0, 5.0)).unwrap();
         assert_eq!(tr.samples(), 1);
     }
@@ -1005,7 +1008,10 @@ fn tracker_started_from_rest_does_not_amplify_the_first_frames_noise() {
     eprintln!("first 30 frames, worst of 20: rest {rest_p:.2} px ({rest_v:.1} px/s), differences {diff_p:.2} px");
     assert!(rest_p < 3.0, "from rest: {rest_p} px");
     assert!(rest_v < 60.0, "from rest: {rest_v} px/s");
-    assert!(diff_p > 10.0, "from differences: {diff_p} px (the test must discriminate)");
+    assert!(
+        diff_p > 10.0,
+        "from differences: {diff_p} px (the test must discriminate)"
+    );
     for start in [TrackerStart::Rest, TrackerStart::Differences] {
         assert!(worst(start, 0.0, 1).0 < 1e-12);
     }
@@ -1014,11 +1020,15 @@ fn tracker_started_from_rest_does_not_amplify_the_first_frames_noise() {
     let mut tr = ImagePointTracker::default();
     for f in 0..120 {
         let t = f as f64 * h;
-        tr.update(&cfg, t, &(truth + Vector2::new(60.0 * t, 0.0))).unwrap();
+        tr.update(&cfg, t, &(truth + Vector2::new(60.0 * t, 0.0)))
+            .unwrap();
     }
     let t = 119.0 * h;
     let (yh, vh) = tr.estimate(&cfg, t).unwrap();
-    assert!((yh - truth - Vector2::new(60.0 * t, 0.0)).norm() < 0.05, "{yh}");
+    assert!(
+        (yh - truth - Vector2::new(60.0 * t, 0.0)).norm() < 0.05,
+        "{yh}"
+    );
     assert!((vh - Vector2::new(60.0, 0.0)).norm() < 0.5, "{vh}");
 }
 

@@ -62,6 +62,9 @@ fn default_xi() -> f64 {
 fn default_tracker_start() -> String {
     "rest".to_string()
 }
+fn default_null_target() -> String {
+    "center".to_string()
+}
 fn default_null_gain() -> f64 {
     0.5
 }
@@ -148,6 +151,10 @@ pub struct WangLiuConfig {
     /// Gain of the joint-centring null-space task (redundant arms only; 0 disables it).
     #[serde(default = "default_null_gain")]
     pub null_space_gain: f64,
+    /// What the null-space task pulls the joints towards: `"center"` (the middle of each
+    /// range, the default) or `"initial"` (the initial configuration) — [`NullSpaceTask`].
+    #[serde(default = "default_null_target")]
+    pub null_space_target: String,
     /// ε of the rank barrier, eqs. (26)–(27), as a fraction of `|p(θ̂(0))|` (0 < r < 1; φ = ε/4,
     /// see [`PotentialParams::relative_to`]).
     #[serde(default = "default_barrier_ratio")]
@@ -208,6 +215,9 @@ fn validate(c: &WangLiuConfig) -> Result<()> {
     }
     if !matches!(c.law.as_str(), "robust" | "implementable" | "printed") {
         return bad("law must be \"robust\", \"implementable\" or \"printed\"");
+    }
+    if !matches!(c.null_space_target.as_str(), "center" | "initial") {
+        return bad("null_space_target must be \"center\" or \"initial\"");
     }
     if tracker_start(&c.tracker_start).is_none() {
         return bad("tracker_start must be \"rest\" or \"differences\"");
@@ -415,7 +425,13 @@ fn build(ctx: &BuildContext<'_>, table: &toml::Table) -> Result<Box<dyn Servo>> 
         k,
     )?;
     let null_space = (n > 2 * k && g.null_space_gain > 0.0)
-        .then(|| NullSpaceTask::from_limits(g.null_space_gain, ctx.model.joint_limits()))
+        .then(|| {
+            if g.null_space_target == "initial" {
+                NullSpaceTask::toward(g.null_space_gain, ctx.q0, ctx.model.joint_limits())
+            } else {
+                NullSpaceTask::from_limits(g.null_space_gain, ctx.model.joint_limits())
+            }
+        })
         .transpose()?;
     let ctl = WangLiuController::new(
         wl,
@@ -627,6 +643,8 @@ mod tests {
             ("rank_guard", toml::Value::Boolean(false)),
             ("tracker_start", S("rest".into())),
             ("tracker_start", S("differences".into())),
+            ("null_space_target", S("initial".into())),
+            ("null_space_target", S("center".into())),
         ] {
             assert!(with(k, v.clone()).is_ok(), "{k} = {v} refused");
         }
@@ -636,6 +654,7 @@ mod tests {
             ("law", S("gradient".into())),
             ("tracker_start", S("Rest".into())),
             ("tracker_start", S("".into())),
+            ("null_space_target", S("q0".into())),
             ("barrier_ratio", Float(0.0)),
             ("barrier_ratio", Float(1.0)),
             ("barrier_ratio", Float(f64::NAN)),
