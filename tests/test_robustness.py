@@ -2,7 +2,7 @@
 controller's default envelope on the Rust plant, with the IBVS baseline given the same wrong
 camera (``ibvs-uncalibrated``) beside it. The full N = 300 figures are in docs/robustness.md.
 
-The issue's bar is 95 % success for both laws; it is not met yet (Leite–Lizarralde 72 %,
+The issue's bar is 95 % success for both laws; it is not met yet (Leite–Lizarralde 91 %,
 Wang & Liu's robust law 78 %; docs/robustness.md). These tests pin what is achieved, so that
 a change that loses it fails: no run stops on an error, each law beats the baseline given the
 same wrong camera, and each law's success rate stays at its measured level."""
@@ -54,8 +54,9 @@ def test_leite_succeeds_across_its_default_envelope(tmp_path):
     # measured 25/40 at seed 1 under the full criterion (joints within their position and
     # velocity limits; 36/40 on rms and torques alone) with the 0.1-s vision timeout, 29/40 with
     # 0.25 s (215/300 over the full envelope), 30/40 with the integral action R13 (228/300),
+    # 36/40 with the per-joint velocity bound R14 and the velocity damper R15 (272/300),
     # docs/robustness.md; the issue's bar is 38/40
-    assert _rate(mine) >= 0.65, info
+    assert _rate(mine) >= 0.85, info
     assert _rate(mine) > _rate(base) + 0.3, info
 
 

@@ -223,8 +223,15 @@ fn builtin_metrics_match_the_pre_refactor_values() {
         // plant without joint limits; with joint_6 stopped at its limit it ends at 14.8 px.
         ("leite-translation/printed", None, 14.813948164100905, 39.0),
         // The robust law with the integral action R13 (integral_ratio = 1); 0.1762053236341818 px
-        // before it.
-        ("leite-translation", None, 0.10952853112838477, 39.0),
+        // before it. With the per-joint velocity bound R14 and the velocity damper R15
+        // (velocity_ratio = 0.4, damper_gain = 1): 0.1064 px and max |τ| 31.9 N·m (was
+        // 0.10952853112838477 px at the 39 N·m saturation).
+        (
+            "leite-translation",
+            None,
+            0.1064039993229522,
+            31.860303870631807,
+        ),
     ] {
         let (mut s, urdf) = if name == "leite-translation/printed" {
             printed_leite()

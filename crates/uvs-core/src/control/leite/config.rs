@@ -216,10 +216,33 @@ pub struct LeiteConfig {
     pub integral_ratio: f64,
     #[serde(default = "d_integral_limit")]
     pub integral_limit: f64,
+    /// Robust law (R14): each joint's command bounded by this fraction of its URDF velocity
+    /// limit (and by `u_max`); 0: `u_max` alone.
+    #[serde(default = "d_velocity_ratio")]
+    pub velocity_ratio: f64,
+    /// Robust law (R15): velocity damper on the position limits, gain (1/s; 0: off) and
+    /// safety distance (rad) from the limit.
+    #[serde(default = "d_damper_gain")]
+    pub damper_gain: f64,
+    #[serde(default = "d_damper_margin")]
+    pub damper_margin: f64,
+    /// Robust law (R16): adapt only the camera through the known link lengths (`a⊥` in
+    /// `span{[l; 0], [0; l]}`, `a_z` in `span{l}`; the initial estimates projected onto them).
+    #[serde(default)]
+    pub known_links: bool,
 }
 
 fn d_integral_limit() -> f64 {
     RobustGains::default().integral_limit
+}
+fn d_velocity_ratio() -> f64 {
+    RobustGains::default().velocity_ratio
+}
+fn d_damper_gain() -> f64 {
+    RobustGains::default().damper_gain
+}
+fn d_damper_margin() -> f64 {
+    RobustGains::default().damper_margin
 }
 
 fn validate(c: &LeiteConfig) -> Result<()> {
@@ -297,13 +320,30 @@ fn build(ctx: &BuildContext<'_>, table: &toml::Table) -> Result<Box<dyn Servo>> 
         Some(v) => Vector3::from(v),
         None => a_z(&(l * (1.0 + e)), beta * (1.0 + e))?,
     };
+    // R16: the initial estimates in the span of the known links (unchanged when built from
+    // them, as above).
+    let (ap0, az0) = if g.known_links && g.law == "robust" {
+        let n = l / l.norm();
+        let px = n * n.dot(&Vector3::new(ap0[0], ap0[1], ap0[2]));
+        let py = n * n.dot(&Vector3::new(ap0[3], ap0[4], ap0[5]));
+        (
+            Vector6::new(px[0], px[1], px[2], py[0], py[1], py[2]),
+            n * n.dot(&az0),
+        )
+    } else {
+        (ap0, az0)
+    };
     let tau_limit = Vector4::from_column_slice(ctx.tau_limit);
     // The held pitch defaults to the initial pitch φ = θ2 − θ4 − θ6 (θ = URDF_SIGN ∘ q).
     let theta0: [f64; 4] = core::array::from_fn(|i| URDF_SIGN[i] * ctx.q0[i]);
     let pitch_d = g.pitch_d.unwrap_or(theta0[1] - theta0[2] - theta0[3]);
     // URDF limits in the seed's convention: θ = s q maps [lo, hi] to [−hi, −lo] for s = −1.
     let mut joint_limits = [[f64::NEG_INFINITY, f64::INFINITY]; 4];
+    let mut joint_velocity = [f64::INFINITY; 4];
     for (i, l) in model.joint_limits().iter().enumerate().take(4) {
+        if l.velocity.is_finite() && l.velocity > 0.0 {
+            joint_velocity[i] = l.velocity;
+        }
         let (lo, hi) = if l.lower < l.upper {
             (l.lower, l.upper)
         } else {
@@ -355,6 +395,15 @@ fn build(ctx: &BuildContext<'_>, table: &toml::Table) -> Result<Box<dyn Servo>> 
             scale_id_s: g.scale_id_s,
             integral_ratio: g.integral_ratio,
             integral_limit: g.integral_limit,
+            joint_velocity,
+            velocity_ratio: g.velocity_ratio,
+            damper_gain: g.damper_gain,
+            damper_margin: g.damper_margin,
+            link_shape: if g.known_links {
+                [l[0], l[1], l[2]]
+            } else {
+                [0.0; 3]
+            },
         },
     };
     let reg = ModelRegressor::new(model.clone(), SVector::from(URDF_SIGN))?;

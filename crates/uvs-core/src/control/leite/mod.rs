@@ -132,12 +132,18 @@ impl LeiteGains {
             r.scale_id_s,
             r.integral_ratio,
             r.integral_limit,
+            r.velocity_ratio,
+            r.damper_gain,
+            r.damper_margin,
         ];
         check_finite("gains.robust", &vals)?;
         if vals.iter().any(|v| *v < 0.0)
             || r.param_ratio <= 1.0
             || r.pinv_eps_rel <= 0.0
             || r.integral_limit <= 0.0
+            || r.velocity_ratio > 1.0
+            || r.joint_velocity.iter().any(|v| v.is_nan() || *v <= 0.0)
+            || r.link_shape.iter().any(|v| !v.is_finite() || *v < 0.0)
             || r.joint_limits
                 .iter()
                 .any(|[lo, hi]| lo.is_nan() || hi.is_nan() || lo > hi)
@@ -145,7 +151,8 @@ impl LeiteGains {
             return Err(UvsError::Domain {
                 arg: "gains.robust",
                 reason: "robust gains must be non-negative, param_ratio > 1, pinv_eps_rel > 0, \
-                         integral_limit > 0, joint limits lo <= hi",
+                         integral_limit > 0, velocity_ratio <= 1, joint velocity limits > 0, \
+                         joint limits lo <= hi",
             });
         }
         Ok(())

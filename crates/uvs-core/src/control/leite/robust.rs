@@ -18,7 +18,14 @@
 //!   features to the desired trajectory (start off the trajectory, resume after a loss);
 //! * R9 [`predict_features`] — latency compensation of the held measurement by the joint motion
 //!   since its capture time;
-//! * R10 [`joint_limit_velocity`] — the spare DoF keeps the joints inside their limits.
+//! * R10 [`joint_limit_velocity`] — the spare DoF keeps the joints inside their limits;
+//! * R11 [`limit_command`] — the direction-preserving velocity bound, per joint since R14
+//!   [`velocity_bounds`] (a fraction of each joint's URDF velocity limit);
+//! * R15 [`damper_bounds`] / [`saturate_in_task`] — a velocity damper on the position limits:
+//!   a joint's command towards its limit is clamped and the image task is re-solved on the
+//!   other joints;
+//! * R16 [`link_subspace_rates`] — optionally, only the camera is adapted through the known
+//!   link lengths (3 unknowns instead of 9).
 
 use super::{
     output_errors, pitch_task, torque_law, FeatureReference, LeiteController, ReferenceFilter,
@@ -80,6 +87,16 @@ pub struct RobustGains {
     /// (px/s) of the integral term, see [`centroid_integral`].
     pub integral_ratio: f64,
     pub integral_limit: f64,
+    /// R14: the joints' velocity limits (rad/s, the URDF's; +∞: none) and the fraction
+    /// `velocity_ratio` of them the command may use (0: off), see [`velocity_bounds`].
+    pub joint_velocity: [f64; 4],
+    pub velocity_ratio: f64,
+    /// R15: velocity damper gain (1/s; 0: off) and safety distance (rad) of [`damper_bounds`].
+    pub damper_gain: f64,
+    pub damper_margin: f64,
+    /// R16: the planar link lengths `l` whose span the adaptation is restricted to (zero: off),
+    /// see [`link_subspace_rates`].
+    pub link_shape: [f64; 3],
 }
 
 impl Default for RobustGains {
@@ -105,6 +122,11 @@ impl Default for RobustGains {
             scale_id_s: 0.5,
             integral_ratio: 0.0,
             integral_limit: 20.0,
+            joint_velocity: [f64::INFINITY; 4],
+            velocity_ratio: 0.4,
+            damper_gain: 1.0,
+            damper_margin: 0.02,
+            link_shape: [0.0; 3],
         }
     }
 }
@@ -118,6 +140,167 @@ pub fn limit_command(u: &Vector4<f64>, u_max: f64) -> Vector4<f64> {
     } else {
         *u
     }
+}
+
+/// R14 (theory.md § Robust, "R14 per-joint velocity bound"): the bound of each joint's command,
+/// `b_i = min(u_max, r·q̇_max,i)` (`r = velocity_ratio`, `q̇_max` the URDF velocity limit; `r = 0`
+/// or no limit: `u_max` alone; `u_max = 0`: no bound, `+∞`). The torque loop tracks `u` with a
+/// lag and an overshoot, so `r < 1` leaves the realised velocity room below its limit.
+pub fn velocity_bounds(u_max: f64, ratio: f64, vlim: &[f64; 4]) -> Vector4<f64> {
+    Vector4::from_fn(|i, _| {
+        let a = if u_max > 0.0 { u_max } else { f64::INFINITY };
+        let b = if ratio > 0.0 && vlim[i] > 0.0 {
+            ratio * vlim[i]
+        } else {
+            f64::INFINITY
+        };
+        a.min(b)
+    })
+}
+
+/// R11 with R14: `u ← κu`, `κ = min(1, min_i b_i/|u_i|)` — the direction is kept (the image
+/// task is slowed, not turned) and every `|u_i| ≤ b_i`. Non-positive or NaN bounds are ignored.
+pub fn limit_command_per_joint(u: &Vector4<f64>, b: &Vector4<f64>) -> Vector4<f64> {
+    let mut k: f64 = 1.0;
+    for i in 0..4 {
+        let m = u[i].abs();
+        if b[i] > 0.0 && m > b[i] {
+            k = k.min(b[i] / m);
+        }
+    }
+    u * k
+}
+
+/// R16 (theory.md § Robust, "R16 known links"): the orthogonal projection of the adaptation
+/// rates onto the parameters of a camera seen through known links. By §1.3–1.4
+/// `a⊥ = βfα [l cφ; l sφ]` and `a_z = β l`: with the planar link lengths `l` known (the robot's
+/// kinematics; the camera is what is unknown) `a⊥` lies in `span{[l; 0], [0; l]}` and `a_z` in
+/// `span{l}` — 3 unknowns instead of 9. Each block of 3 (`a⊥` x, `a⊥` y, `a_z`) is replaced by
+/// `n nᵀ ·` its rate, `n = l/|l|`. With scalar Γ per block, the projection is Γ-orthogonal, and
+/// for a true parameter in the span the cross terms of `V̇` still cancel exactly (the removed
+/// part is orthogonal to every `Δa` in the span). `l` zero or not finite: unchanged.
+pub fn link_subspace_rates(
+    d_perp: &Vector6<f64>,
+    d_z: &Vector3<f64>,
+    l: &[f64; 3],
+) -> (Vector6<f64>, Vector3<f64>) {
+    let l = Vector3::from(*l);
+    let n2 = l.norm_squared();
+    if !(n2.is_finite() && n2 > 0.0) {
+        return (*d_perp, *d_z);
+    }
+    let n = l / n2.sqrt();
+    let px = n * n.dot(&Vector3::new(d_perp[0], d_perp[1], d_perp[2]));
+    let py = n * n.dot(&Vector3::new(d_perp[3], d_perp[4], d_perp[5]));
+    (
+        Vector6::new(px[0], px[1], px[2], py[0], py[1], py[2]),
+        n * n.dot(d_z),
+    )
+}
+
+/// R15 (theory.md § Robust, "R15 velocity damper"): the interval `[lo_i, hi_i]` of joint `i`'s
+/// command that keeps it off its position limits, `u_i ≤ k_d (θ_hi − d_s − θ_i)` and
+/// `u_i ≥ −k_d (θ_i − θ_lo − d_s)` (Faverjon–Tournassoud's velocity damper: the distance to
+/// `θ_hi − d_s` decays at most exponentially, at rate `k_d`, so it is never crossed by a
+/// tracked command; past it the bound turns negative and pushes back). `k_d = 0` or no limit:
+/// `(−∞, +∞)`. Always `lo_i ≤ hi_i`.
+pub fn damper_bounds(
+    theta: &Vector4<f64>,
+    limits: &[[f64; 2]; 4],
+    gain: f64,
+    margin: f64,
+) -> [[f64; 2]; 4] {
+    let mut b = [[f64::NEG_INFINITY, f64::INFINITY]; 4];
+    if gain.is_nan() || gain <= 0.0 {
+        return b;
+    }
+    for i in 0..4 {
+        let [lo, hi] = limits[i];
+        if hi.is_finite() {
+            b[i][1] = gain * (hi - margin - theta[i]);
+        }
+        if lo.is_finite() {
+            b[i][0] = -gain * (theta[i] - lo - margin);
+        }
+        if b[i][0] > b[i][1] {
+            // A range narrower than 2 d_s: head for its middle.
+            let mid = gain * (0.5 * (lo + hi) - theta[i]);
+            b[i] = [mid, mid];
+        }
+    }
+    b
+}
+
+/// R15: the command `u` within the damper intervals `b`, the image task re-solved on the free
+/// joints (the saturation-in-the-null-space scheme of Flacco, De Luca & Khatib, 2012, for one
+/// task): while some free joint is outside its interval, the one furthest outside (relative to
+/// its interval's width from zero) is fixed at its nearest bound `c_i`, and
+/// `u = c + J_f^† (v − Ĵ_v c)` with `J_f` the Jacobian with the fixed columns zeroed and `J_f^†`
+/// the damped inverse of R3 (a zero column gets a zero row: the fixed joints keep `c`). With one
+/// joint fixed and the other three spanning the image, `Ĵ_v u = v` exactly (the task is met,
+/// the spare DoF is spent on the limit); the null-space terms of `u` (pitch, R10) are dropped
+/// once a joint is fixed. Returns `u` and the number of fixed joints; when the inverse fails the
+/// plain clamp of `u`. Never panics (`max`/`min`, not `clamp`, for any interval).
+pub fn saturate_in_task(
+    u: &Vector4<f64>,
+    j_v: &Matrix3x4<f64>,
+    a_v: f64,
+    v: &Vector3<f64>,
+    b: &[[f64; 2]; 4],
+    eps_rel: f64,
+    lambda_rel: f64,
+) -> (Vector4<f64>, u32) {
+    let clamp = |x: &Vector4<f64>| Vector4::from_fn(|i, _| x[i].max(b[i][0]).min(b[i][1]));
+    let mut out = *u;
+    let mut fixed = [false; 4];
+    let mut c = Vector4::zeros();
+    let mut n_fixed = 0u32;
+    for _ in 0..4 {
+        // The free joint furthest outside its interval.
+        let mut worst = None;
+        let mut worst_d = 0.0;
+        for i in 0..4 {
+            if fixed[i] {
+                continue;
+            }
+            let d = (out[i] - b[i][1]).max(b[i][0] - out[i]);
+            if d > 0.0 {
+                let d = d / (1.0 + out[i].abs());
+                if d > worst_d {
+                    worst_d = d;
+                    worst = Some(i);
+                }
+            }
+        }
+        let Some(i) = worst else {
+            return (out, n_fixed);
+        };
+        fixed[i] = true;
+        n_fixed += 1;
+        c[i] = out[i].max(b[i][0]).min(b[i][1]);
+        let mut jf = *j_v;
+        for (k, _) in fixed.iter().enumerate().filter(|(_, f)| **f) {
+            jf.set_column(k, &Vector3::zeros());
+        }
+        if n_fixed == 4 {
+            return (c, n_fixed);
+        }
+        match scaled_damped_pinv(&jf, a_v, eps_rel, lambda_rel) {
+            Some((pinv, _, _)) => {
+                let r = v - j_v * c;
+                let mut w = pinv * r;
+                for (k, _) in fixed.iter().enumerate().filter(|(_, f)| **f) {
+                    w[k] = c[k];
+                }
+                if !w.iter().all(|x| x.is_finite()) {
+                    return (clamp(u), n_fixed);
+                }
+                out = w;
+            }
+            None => return (clamp(u), n_fixed),
+        }
+    }
+    (clamp(&out), n_fixed)
 }
 
 /// R12 (theory.md § Robust, "R12 initial scale"): the least-squares factor `c` with
@@ -769,7 +952,24 @@ impl<R: SlotineLiRegressor<4>> LeiteController<R> {
                         rg.limit_gain,
                     );
                     u += (Matrix4::identity() - proj) * ql;
-                    let u = limit_command(&u, rg.u_max);
+                    // R15: keep off the position limits, re-solving the task on the free joints.
+                    let db =
+                        damper_bounds(theta, &rg.joint_limits, rg.damper_gain, rg.damper_margin);
+                    if rg.damper_gain > 0.0 {
+                        u = saturate_in_task(
+                            &u,
+                            &jv,
+                            p_v[2],
+                            &v,
+                            &db,
+                            rg.pinv_eps_rel,
+                            rg.pinv_lambda_rel,
+                        )
+                        .0;
+                    }
+                    // R11 + R14: the direction-preserving velocity bound, per joint.
+                    let vb = velocity_bounds(rg.u_max, rg.velocity_ratio, &rg.joint_velocity);
+                    let u = limit_command_per_joint(&u, &vb);
                     (st.e_xy, st.e_o, st.e_a) = output_errors(&p_v, &st.p_hat_xy, &r.p_vd);
                     let jpu = jp * u;
                     let jzu = (jz * u)[0];
@@ -794,6 +994,7 @@ impl<R: SlotineLiRegressor<4>> LeiteController<R> {
                         d_a_perp += sigma_modification(rg.sigma_mod, &st.a_perp, &rs.a_perp0);
                         d_a_z += sigma_modification(rg.sigma_mod, &st.a_z, &rs.a_z0);
                     }
+                    (d_a_perp, d_a_z) = link_subspace_rates(&d_a_perp, &d_a_z, &rg.link_shape);
                     if u.iter().all(|x| x.is_finite()) {
                         st.u = u;
                     } else {
@@ -1145,6 +1346,160 @@ mod tests {
         let v = joint_limit_velocity(&Vector4::new(0.0, 1.9, -1.9, 1.0), &lim, 0.35, 2.0);
         assert_eq!(v[0], 0.0);
         assert!(v[1] < 0.0 && v[2] > 0.0 && v[3] == 0.0);
+    }
+
+    /// R14: `b_i = min(u_max, r q̇_max,i)`; the per-joint bound keeps the direction of `u`, puts
+    /// every `|u_i| ≤ b_i` with equality on the binding joint, and leaves a small `u` alone.
+    #[test]
+    fn per_joint_velocity_bound_keeps_the_direction() {
+        let vlim = [1.3963, 1.3963, f64::INFINITY, 1.2218];
+        let b = velocity_bounds(1.0, 0.4, &vlim);
+        assert!((b - Vector4::new(0.4 * 1.3963, 0.4 * 1.3963, 1.0, 0.4 * 1.2218)).norm() < 1e-15);
+        assert_eq!(
+            velocity_bounds(0.0, 0.0, &vlim),
+            Vector4::repeat(f64::INFINITY)
+        );
+        assert_eq!(velocity_bounds(0.7, 0.0, &vlim), Vector4::repeat(0.7));
+        let u = Vector4::new(0.2, -0.9, 0.5, 0.8);
+        let l = limit_command_per_joint(&u, &b);
+        // Binding: joint 4 (0.8/0.4887 = 1.64) over joint 2 (0.9/0.5585 = 1.61).
+        let k = 0.4 * 1.2218 / 0.8;
+        assert!((l - u * k).norm() < 1e-12, "{l:?}");
+        assert!((0..4).all(|i| l[i].abs() <= b[i] + 1e-12));
+        assert!((l[3].abs() - b[3]).abs() < 1e-12);
+        let small = Vector4::new(0.1, -0.1, 0.2, 0.05);
+        assert_eq!(limit_command_per_joint(&small, &b), small);
+        // u_max alone is R11.
+        assert_eq!(
+            limit_command_per_joint(&u, &Vector4::repeat(0.5)),
+            limit_command(&u, 0.5)
+        );
+    }
+
+    /// R15: the damper interval is `[−k(θ − lo − d_s), k(hi − d_s − θ)]`, turns to push back
+    /// past `hi − d_s`, is unbounded without a limit or with `k = 0`, and never empty.
+    #[test]
+    fn damper_bounds_are_the_velocity_damper() {
+        let lim = [
+            [-2.0, 2.0],
+            [f64::NEG_INFINITY, f64::INFINITY],
+            [-2.0, 2.0],
+            [0.0, 0.01],
+        ];
+        let th = Vector4::new(1.5, 0.0, 2.1, 0.005);
+        let b = damper_bounds(&th, &lim, 2.0, 0.02);
+        assert!((b[0][1] - 2.0 * (2.0 - 0.02 - 1.5)).abs() < 1e-12);
+        assert!((b[0][0] + 2.0 * (1.5 + 2.0 - 0.02)).abs() < 1e-12);
+        assert_eq!(b[1], [f64::NEG_INFINITY, f64::INFINITY]);
+        assert!(
+            b[2][1] < 0.0 && b[2][0] <= b[2][1],
+            "past the limit: push back"
+        );
+        assert!(b[3][0] <= b[3][1]);
+        assert!((b[3][0] - 2.0 * (0.005 - 0.005)).abs() < 1e-12);
+        let off = damper_bounds(&th, &lim, 0.0, 0.02);
+        assert!(off.iter().all(|x| *x == [f64::NEG_INFINITY, f64::INFINITY]));
+    }
+
+    /// R15, the identity the Lyapunov argument uses: for random well-conditioned Ĵ_v and task
+    /// velocities `v`, a `u` that meets the task but leaves a joint's interval is replaced by one
+    /// inside every interval that still meets the task exactly (`Ĵ_v u = v`), with the fixed
+    /// joint at its bound; a `u` inside the intervals is returned unchanged.
+    #[test]
+    fn saturation_in_task_keeps_the_task_and_the_bounds() {
+        let mut rng = Lcg(4242);
+        let mut tested = 0;
+        for _ in 0..2000 {
+            let a_v = rng.range(400.0, 4000.0);
+            // The area row in px² (R3 scales it by 1/(2√a_v)).
+            let ra = 2.0 * a_v.sqrt();
+            let j =
+                Matrix3x4::from_fn(|r, _| rng.range(-200.0, 200.0) * if r == 2 { ra } else { 1.0 });
+            let v = Vector3::new(
+                rng.range(-20.0, 20.0),
+                rng.range(-20.0, 20.0),
+                rng.range(-20.0, 20.0) * ra,
+            );
+            let Some((pinv, _, l2)) = scaled_damped_pinv(&j, a_v, 0.05, 0.05) else {
+                continue;
+            };
+            if l2 > 0.0 {
+                continue;
+            }
+            let u = pinv * v;
+            let i = (rng.next() * 4.0) as usize % 4;
+            // Joint i may move at most half as fast as the task asks, towards its limit.
+            let mut b = [[f64::NEG_INFINITY, f64::INFINITY]; 4];
+            if u[i] > 0.0 {
+                b[i][1] = 0.5 * u[i];
+            } else {
+                b[i][0] = 0.5 * u[i];
+            }
+            // The reduced Jacobian must be well conditioned for an exact re-solve.
+            let mut jf = j;
+            jf.set_column(i, &Vector3::zeros());
+            match scaled_damped_pinv(&jf, a_v, 0.05, 0.05) {
+                Some((_, _, 0.0)) => {}
+                _ => continue,
+            }
+            let (w, n) = saturate_in_task(&u, &j, a_v, &v, &b, 0.05, 0.05);
+            assert_eq!(n, 1);
+            assert!((w[i] - 0.5 * u[i]).abs() < 1e-12);
+            assert!((0..4).all(|k| w[k] >= b[k][0] - 1e-9 && w[k] <= b[k][1] + 1e-9));
+            assert!((j * w - v).norm() <= 1e-8 * (1.0 + v.norm()), "task lost");
+            let (same, n0) = saturate_in_task(&u, &j, a_v, &v, &[[-1e9, 1e9]; 4], 0.05, 0.05);
+            assert_eq!((same, n0), (u, 0));
+            tested += 1;
+        }
+        assert!(tested > 500, "only {tested} cases");
+    }
+
+    /// R16: the projected rates lie in the span of the links, the projection is idempotent, and
+    /// the part it removes is orthogonal to every parameter error in the span (the identity by
+    /// which the cross terms of `V̇` still cancel); zero links leave the rates alone.
+    #[test]
+    fn link_subspace_rates_keep_the_cancellation() {
+        let mut rng = Lcg(99);
+        for _ in 0..500 {
+            let l = [
+                rng.range(0.1, 1.0),
+                rng.range(0.1, 1.0),
+                rng.range(0.1, 1.0),
+            ];
+            let lv = Vector3::from(l);
+            let dp = Vector6::from_fn(|_, _| rng.range(-5.0, 5.0));
+            let dz = Vector3::from_fn(|_, _| rng.range(-1.0, 1.0));
+            let (pp, pz) = link_subspace_rates(&dp, &dz, &l);
+            let x = Vector3::new(pp[0], pp[1], pp[2]);
+            let y = Vector3::new(pp[3], pp[4], pp[5]);
+            for w in [x, y, pz] {
+                assert!(
+                    w.cross(&lv).norm() <= 1e-12 * (1.0 + w.norm()),
+                    "not along l"
+                );
+            }
+            let (qq, qz) = link_subspace_rates(&pp, &pz, &l);
+            assert!((qq - pp).norm() < 1e-12 && (qz - pz).norm() < 1e-12);
+            // A parameter error in the span: [c1 l; c2 l], c3 l.
+            let (c1, c2, c3) = (
+                rng.range(-3.0, 3.0),
+                rng.range(-3.0, 3.0),
+                rng.range(-3.0, 3.0),
+            );
+            let da = Vector6::new(
+                c1 * l[0],
+                c1 * l[1],
+                c1 * l[2],
+                c2 * l[0],
+                c2 * l[1],
+                c2 * l[2],
+            );
+            let cross = da.dot(&(dp - pp)) + (lv * c3).dot(&(dz - pz));
+            assert!(cross.abs() < 1e-12 * (1.0 + dp.norm() + dz.norm()) * 10.0);
+        }
+        let dp = Vector6::from_fn(|i, _| i as f64);
+        let dz = Vector3::new(1.0, -2.0, 3.0);
+        assert_eq!(link_subspace_rates(&dp, &dz, &[0.0; 3]), (dp, dz));
     }
 
     /// R13: `K_i z` with `K_i,j = r K_xy,j²/4`, `z += e dt`, each `|K_i,j z_j|` clamped at the

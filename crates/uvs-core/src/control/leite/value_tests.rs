@@ -479,6 +479,27 @@ fn leite_gains_validate_rejects_each_rule() {
         &[0.0, -1.0, f64::NAN, f64::INFINITY],
     );
     check(
+        "robust.velocity_ratio",
+        |g, v| g.robust.velocity_ratio = v,
+        &[-0.1, 1.5, f64::NAN, f64::INFINITY],
+    );
+    check("robust.damper_gain", |g, v| g.robust.damper_gain = v, &neg);
+    check(
+        "robust.damper_margin",
+        |g, v| g.robust.damper_margin = v,
+        &neg,
+    );
+    check(
+        "robust.joint_velocity",
+        |g, v| g.robust.joint_velocity[3] = v,
+        &[0.0, -1.0, f64::NAN],
+    );
+    check(
+        "robust.link_shape",
+        |g, v| g.robust.link_shape[1] = v,
+        &[-0.1, f64::NAN, f64::INFINITY],
+    );
+    check(
         "robust.joint_limits lo > hi",
         |g, v| g.robust.joint_limits[2] = [v, 0.0],
         &[0.1],
