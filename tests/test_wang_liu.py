@@ -355,17 +355,26 @@ def test_controller_class_matches_the_kernels():
 
 
 def test_estimator_class_extrapolates_a_ramp():
+    # From finite differences the tracker is exact on a ramp from the third sample on; from
+    # rest (the default) it starts at zero velocity and locks on within a second (R12).
+    for start, frames, atol in (("differences", 10, 1e-6), ("rest", 120, 0.05)):
+        est = wl.ImageVelocityEstimator(1, start=start)
+        for i in range(frames):
+            t = i / 120
+            est.update(t, [[100.0 + 30.0 * t, 50.0 - 10.0 * t]])
+        te = (frames - 1) / 120 + 0.013
+        y, v = est.estimate(te)
+        np.testing.assert_allclose(v, [[30.0, -10.0]], atol=atol)
+        np.testing.assert_allclose(y, [[100.0 + 30.0 * te, 50.0 - 10.0 * te]], atol=atol)
     est = wl.ImageVelocityEstimator(1)
-    for i in range(10):
-        t = i / 120
-        est.update(t, [[100.0 + 30.0 * t, 50.0 - 10.0 * t]])
-    y, v = est.estimate(9 / 120 + 0.013)
-    np.testing.assert_allclose(v, [[30.0, -10.0]], atol=1e-6)
-    np.testing.assert_allclose(
-        y, [[100.0 + 30.0 * (9 / 120 + 0.013), 50.0 - 10.0 * (9 / 120 + 0.013)]]
-    )
+    est.update(0.0, [[100.0, 50.0]])
+    est.update(1 / 120, [[100.25, 50.0]])
+    _, v = est.estimate(1 / 120)
+    assert 0.0 < v[0, 0] < 0.25 * 120  # a fraction of the two-point difference
     with pytest.raises(ValueError, match="^t:"):
         est.estimate(100.0)
+    with pytest.raises(ValueError, match="^start:"):
+        wl.ImageVelocityEstimator(1, start="zero")
 
 
 def test_gamma_from_regressor_scale():

@@ -62,8 +62,10 @@ a singular Q_hat, a diverging estimate) raises ``uvs.ControllerError`` (a ``Runt
 
 ImageVelocityEstimator = _core.ImageVelocityEstimator
 """Alpha-beta-gamma image-velocity estimator: ``ImageVelocityEstimator(k, xi=0.6,
-max_gap=0.25, max_extrapolation=0.25)``; ``update(t_capture, y)`` per frame (y (k, 2)),
-``estimate(t) -> (y_hat, ydot_hat)`` extrapolated to the controller time (latency compensated).
+max_gap=0.25, max_extrapolation=0.25, start="rest")``; ``update(t_capture, y)`` per frame
+(y (k, 2)), ``estimate(t) -> (y_hat, ydot_hat)`` extrapolated to the controller time (latency
+compensated). ``start="rest"`` starts from zero velocity and acceleration, ``"differences"``
+from finite differences of the first samples (docs/theory.md, R12 of the Wang & Liu law).
 """
 
 

@@ -600,12 +600,26 @@ pub struct PyImageVelocityEstimator {
 #[pymethods]
 impl PyImageVelocityEstimator {
     #[new]
-    #[pyo3(signature = (k, xi=0.6, max_gap=0.25, max_extrapolation=0.25))]
-    fn new(k: usize, xi: f64, max_gap: f64, max_extrapolation: f64) -> PyResult<Self> {
+    /// `start`: `"rest"` (v̂ = â = 0 at the first sample, the default) or `"differences"`
+    /// (finite differences of the first samples) — `uvs_core::wang_liu::TrackerStart`.
+    #[pyo3(signature = (k, xi=0.6, max_gap=0.25, max_extrapolation=0.25, start="rest"))]
+    fn new(k: usize, xi: f64, max_gap: f64, max_extrapolation: f64, start: &str) -> PyResult<Self> {
         if !(xi > 0.0 && xi < 1.0) {
             return Err(PyValueError::new_err("xi: expected 0 < xi < 1"));
         }
-        let cfg = wl::AlphaBetaConfig::fading_memory(xi, max_gap, max_extrapolation);
+        let start = match start {
+            "rest" => wl::TrackerStart::Rest,
+            "differences" => wl::TrackerStart::Differences,
+            _ => {
+                return Err(PyValueError::new_err(
+                    "start: expected \"rest\" or \"differences\"",
+                ))
+            }
+        };
+        let cfg = wl::AlphaBetaConfig {
+            start,
+            ..wl::AlphaBetaConfig::fading_memory(xi, max_gap, max_extrapolation)
+        };
         Ok(Self {
             inner: wl::ImageVelocityEstimator::new(cfg, k).map_err(core_err)?,
             k,

@@ -188,7 +188,12 @@ def wl_theta_from_m(m: ArrayLike) -> F64Array: ...
 
 class ImageVelocityEstimator:
     def __init__(
-        self, k: int, xi: float = 0.6, max_gap: float = 0.25, max_extrapolation: float = 0.25
+        self,
+        k: int,
+        xi: float = 0.6,
+        max_gap: float = 0.25,
+        max_extrapolation: float = 0.25,
+        start: Literal["rest", "differences"] = "rest",
     ) -> None: ...
     def update(self, t: float, y: ArrayLike) -> None: ...
     def estimate(self, t: float) -> tuple[F64Array, F64Array]: ...
