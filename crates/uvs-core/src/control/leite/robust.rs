@@ -133,13 +133,9 @@ impl Default for RobustGains {
 
 /// R11 (theory.md § Robust, "R11 velocity bound"): `u ← u · min(1, u_max/max_i|u_i|)` (the
 /// direction is kept; `Ĵ_v u` becomes `κ(ṗ_vd' − K_v e)`, `κ ∈ (0, 1]`).
+/// It is [`limit_command_per_joint`] with the same bound on every joint.
 pub fn limit_command(u: &Vector4<f64>, u_max: f64) -> Vector4<f64> {
-    let m = u.amax();
-    if u_max > 0.0 && m > u_max {
-        u * (u_max / m)
-    } else {
-        *u
-    }
+    limit_command_per_joint(u, &Vector4::repeat(u_max))
 }
 
 /// R14 (theory.md § Robust, "R14 per-joint velocity bound"): the bound of each joint's command,
@@ -1029,9 +1025,13 @@ impl<R: SlotineLiRegressor<4>> LeiteController<R> {
                     );
                     u += (Matrix4::identity() - proj) * ql;
                     // R15: keep off the position limits, re-solving the task on the free joints.
-                    let db =
-                        damper_bounds(theta, &rg.joint_limits, rg.damper_gain, rg.damper_margin);
                     if rg.damper_gain > 0.0 {
+                        let db = damper_bounds(
+                            theta,
+                            &rg.joint_limits,
+                            rg.damper_gain,
+                            rg.damper_margin,
+                        );
                         u = saturate_in_task(
                             &u,
                             &jv,
@@ -1530,11 +1530,12 @@ mod tests {
         assert!((l[3].abs() - b[3]).abs() < 1e-12);
         let small = Vector4::new(0.1, -0.1, 0.2, 0.05);
         assert_eq!(limit_command_per_joint(&small, &b), small);
-        // u_max alone is R11.
-        assert_eq!(
-            limit_command_per_joint(&u, &Vector4::repeat(0.5)),
-            limit_command(&u, 0.5)
-        );
+        // u_max alone is R11: the largest |u_i| brought to u_max, the direction kept.
+        let r11 = limit_command(&u, 0.5);
+        assert!((r11 - u * (0.5 / u.amax())).norm() < 1e-15, "{r11:?}");
+        assert!((r11.amax() - 0.5).abs() < 1e-15);
+        assert_eq!(limit_command(&small, 0.5), small);
+        assert_eq!(limit_command(&u, 0.0), u);
     }
 
     /// R15: the damper interval is `[−k(θ − lo − d_s), k(hi − d_s − θ)]`, turns to push back
