@@ -6,8 +6,10 @@
 //! the seed's angles with [`crate::gen3::urdf_to_seed`] on the way in and the torques back on
 //! the way out — the one place the sign map is applied.
 
+use super::projective::FilterGains;
 use super::{
-    kinematic_lyapunov, FeatureReference, LeiteController, LeiteGains, LeiteLaw, RobustGains,
+    kinematic_lyapunov, CameraModel, FeatureReference, LeiteController, LeiteGains, LeiteLaw,
+    RobustGains,
 };
 use crate::camera::OpticalAxis;
 use crate::control::registry::{normalize_as, parse_config, BuildContext, LawEntry};
@@ -230,6 +232,36 @@ pub struct LeiteConfig {
     /// `span{[l; 0], [0; l]}`, `a_z` in `span{l}`; the initial estimates projected onto them).
     #[serde(default)]
     pub known_links: bool,
+    /// Robust law (R17): `"table1"` (Table 1's restricted camera and adaptation laws) or
+    /// `"projective"` (the projective model fitted to the positions by recursive least squares).
+    #[serde(default = "d_camera_model")]
+    pub camera_model: String,
+    /// Robust law (R17): the filter's forgetting time (s), prior weight (frames) and the offset
+    /// term's relative prior weight.
+    #[serde(default = "d_memory_s")]
+    pub memory_s: f64,
+    #[serde(default = "d_prior_frames")]
+    pub prior_frames: f64,
+    #[serde(default = "d_offset_prior_ratio")]
+    pub offset_prior_ratio: f64,
+    #[serde(default = "d_tilt_prior_frames")]
+    pub tilt_prior_frames: f64,
+}
+
+fn d_camera_model() -> String {
+    "projective".into()
+}
+fn d_memory_s() -> f64 {
+    RobustGains::default().filter.memory_s
+}
+fn d_prior_frames() -> f64 {
+    RobustGains::default().filter.prior_frames
+}
+fn d_tilt_prior_frames() -> f64 {
+    RobustGains::default().filter.tilt_prior_frames
+}
+fn d_offset_prior_ratio() -> f64 {
+    RobustGains::default().filter.offset_prior_ratio
 }
 
 fn d_integral_limit() -> f64 {
@@ -249,6 +281,11 @@ fn validate(c: &LeiteConfig) -> Result<()> {
     if !matches!(c.law.as_str(), "printed" | "robust") {
         return Err(UvsError::Model(
             "scenario: controller.law must be \"printed\" or \"robust\"".into(),
+        ));
+    }
+    if !matches!(c.camera_model.as_str(), "table1" | "projective") {
+        return Err(UvsError::Model(
+            "scenario: controller.camera_model must be \"table1\" or \"projective\"".into(),
         ));
     }
     if !matches!(c.optical_axis.as_str(), "+z" | "-z") {
@@ -403,6 +440,17 @@ fn build(ctx: &BuildContext<'_>, table: &toml::Table) -> Result<Box<dyn Servo>> 
                 [l[0], l[1], l[2]]
             } else {
                 [0.0; 3]
+            },
+            camera_model: if g.camera_model == "projective" {
+                CameraModel::Projective
+            } else {
+                CameraModel::Table1
+            },
+            filter: FilterGains {
+                memory_s: g.memory_s,
+                prior_frames: g.prior_frames,
+                offset_prior_ratio: g.offset_prior_ratio,
+                tilt_prior_frames: g.tilt_prior_frames,
             },
         },
     };

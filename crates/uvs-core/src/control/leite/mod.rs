@@ -17,11 +17,12 @@
 //! `+K_xy e_xy` cancels `−e_xyᵀK_xy e_o`); see `docs/theory.md`. [`kinematic_lyapunov`] evaluates it.
 
 pub mod config;
+pub mod projective;
 pub mod robust;
 #[cfg(test)]
 mod value_tests;
 
-pub use robust::{LeiteLaw, RobustGains};
+pub use robust::{CameraModel, LeiteLaw, RobustGains};
 
 use super::{damped_right_pinv_3x4, saturate, SlotineLiRegressor};
 use crate::camera::OpticalAxis;
@@ -135,8 +136,24 @@ impl LeiteGains {
             r.velocity_ratio,
             r.damper_gain,
             r.damper_margin,
+            r.filter.memory_s,
+            r.filter.prior_frames,
+            r.filter.offset_prior_ratio,
+            r.filter.tilt_prior_frames,
         ];
         check_finite("gains.robust", &vals)?;
+        if r.filter.memory_s <= 0.0
+            || r.filter.prior_frames <= 0.0
+            || r.filter.tilt_prior_frames <= 0.0
+            || r.filter.offset_prior_ratio <= 0.0
+            || r.filter.offset_prior_ratio > 1.0
+        {
+            return Err(UvsError::Domain {
+                arg: "gains.robust.filter",
+                reason: "memory_s, prior_frames and tilt_prior_frames must be positive, \
+                         offset_prior_ratio in (0, 1]",
+            });
+        }
         if vals.iter().any(|v| *v < 0.0)
             || r.param_ratio <= 1.0
             || r.pinv_eps_rel <= 0.0
@@ -417,7 +434,7 @@ impl<R: SlotineLiRegressor<4>> LeiteController<R> {
             lambda2: 0.0,
             initialized: false,
         };
-        let robust = robust::RobustState::new(&a_perp0, &a_z0, gains.robust.param_ratio);
+        let robust = robust::RobustState::new(&a_perp0, &a_z0, gains.robust.param_ratio, axis);
         Ok(LeiteController {
             gains,
             axis,

@@ -26,17 +26,47 @@
 //!   other joints;
 //! * R16 [`link_subspace_rates`] — optionally, only the camera is adapted through the known
 //!   link lengths (3 unknowns instead of 9).
+//! * R17 the projective camera model ([`super::projective`]): Table 1's Jacobians from a camera
+//!   with no restriction on its orientation, fitted to the feature positions by recursive least
+//!   squares (`camera_model = "projective"`).
 
+use super::projective::{
+    embed_leite, leite_part, measured_outputs, projective_jacobians, regressor_phi, FilterGains,
+    PositionFilter, ProjParams,
+};
+use super::LeiteState;
 use super::{
     output_errors, pitch_task, torque_law, FeatureReference, LeiteController, ReferenceFilter,
 };
+use crate::camera::OpticalAxis;
 use crate::control::servo::Events;
 use crate::control::{saturate, SlotineLiRegressor};
 use crate::gen3::Trig;
 use crate::leite::{
     feature_jacobian, j_perp_trig, j_z_trig, y_bar_perp_from, y_bar_z_from, y_perp_trig, y_z_trig,
 };
-use nalgebra::{Matrix3, Matrix3x4, Matrix4, Matrix4x3, Vector2, Vector3, Vector4, Vector6};
+use nalgebra::{
+    Matrix2x4, Matrix3, Matrix3x4, Matrix4, Matrix4x3, RowVector4, Vector2, Vector3, Vector4,
+    Vector6,
+};
+
+/// The camera Jacobians `J⊥`, `J_z` the robust law uses: Table 1's from `â⊥`, `â_z`, or R17's
+/// from the projective estimate.
+fn camera_jacobians(
+    rg: &RobustGains,
+    rs: &RobustState,
+    st: &LeiteState,
+    trig: &Trig,
+    axis: OpticalAxis,
+) -> (Matrix2x4<f64>, RowVector4<f64>) {
+    match rg.camera_model {
+        CameraModel::Table1 => (
+            j_perp_trig(trig, &st.a_perp, axis),
+            j_z_trig(trig, &st.a_z, axis),
+        ),
+        CameraModel::Projective => projective_jacobians(&rs.proj, trig),
+    }
+}
 
 /// Which form of Table 1 the controller runs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -97,6 +127,22 @@ pub struct RobustGains {
     /// R16: the planar link lengths `l` whose span the adaptation is restricted to (zero: off),
     /// see [`link_subspace_rates`].
     pub link_shape: [f64; 3],
+    /// R17: Table 1's restricted camera adapted by its gradient laws, or the projective model
+    /// fitted to the positions ([`super::projective`]).
+    pub camera_model: CameraModel,
+    /// R17: the settings of [`PositionFilter`].
+    pub filter: FilterGains,
+}
+
+/// R17: which camera model the robust law estimates.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CameraModel {
+    /// Table 1's `a⊥`, `a_z` (optical axis parallel to joint 1), adapted by Table 1's laws with
+    /// R1–R6 and R12.
+    Table1,
+    /// R17: the projective model `Θ` of [`super::projective`], fitted by [`PositionFilter`];
+    /// Table 1's adaptation laws (and R5, R6, R12, R16) are not used.
+    Projective,
 }
 
 impl Default for RobustGains {
@@ -104,7 +150,7 @@ impl Default for RobustGains {
         RobustGains {
             gamma_perp_rel: 2.0,
             gamma_z_rel: 2.0,
-            pinv_eps_rel: 0.05,
+            pinv_eps_rel: 0.005,
             pinv_lambda_rel: 0.05,
             dead_zone_px: 0.3,
             sigma_mod: 0.0,
@@ -127,6 +173,13 @@ impl Default for RobustGains {
             damper_gain: 1.0,
             damper_margin: 0.02,
             link_shape: [0.0; 3],
+            camera_model: CameraModel::Projective,
+            filter: FilterGains {
+                memory_s: 10.0,
+                prior_frames: 0.01,
+                offset_prior_ratio: 0.01,
+                tilt_prior_frames: 0.01,
+            },
         }
     }
 }
@@ -761,6 +814,9 @@ pub struct RobustState {
     pub id_done: bool,
     /// R13: the integral of the centroid error.
     pub z_xy: Vector2<f64>,
+    /// R17: the projective camera estimate and its filter.
+    pub proj: ProjParams,
+    pub pfilt: PositionFilter,
     hist_t: [f64; THETA_HISTORY],
     hist_q: [Vector4<f64>; THETA_HISTORY],
     hist_head: usize,
@@ -768,7 +824,12 @@ pub struct RobustState {
 }
 
 impl RobustState {
-    pub fn new(a_perp0: &Vector6<f64>, a_z0: &Vector3<f64>, rho: f64) -> Self {
+    pub fn new(
+        a_perp0: &Vector6<f64>,
+        a_z0: &Vector3<f64>,
+        rho: f64,
+        axis: crate::camera::OpticalAxis,
+    ) -> Self {
         RobustState {
             events: Events::default(),
             a_ref: 0.0,
@@ -786,6 +847,8 @@ impl RobustState {
             was_ok: false,
             need_reacquire: true,
             z_xy: Vector2::zeros(),
+            proj: embed_leite(a_perp0, a_z0, axis),
+            pfilt: PositionFilter::default(),
             id_t0: 0.0,
             id_p0: Vector3::zeros(),
             id_pred: Vector3::zeros(),
@@ -852,8 +915,7 @@ impl<R: SlotineLiRegressor<4>> LeiteController<R> {
                 let mut accept = true;
                 if st.initialized && vision_ok_now && !rs.need_reacquire {
                     let p_pred = if rg.latency_comp {
-                        let jp = j_perp_trig(&trig, &st.a_perp, self.axis);
-                        let jz = j_z_trig(&trig, &st.a_z, self.axis);
+                        let (jp, jz) = camera_jacobians(rg, rs, st, &trig, self.axis);
                         let jv = feature_jacobian(&jp, &jz, &p_meas, &self.o_c);
                         predict_features(&p_meas, &jv, &(theta - theta_c))
                     } else {
@@ -883,7 +945,8 @@ impl<R: SlotineLiRegressor<4>> LeiteController<R> {
                     st.p_v = p_meas;
                     st.sample_time = ts;
                     rs.theta_c = theta_c;
-                    if rg.scale_id_s > 0.0 && !rs.id_done && st.initialized {
+                    let table1 = rg.camera_model == CameraModel::Table1;
+                    if table1 && rg.scale_id_s > 0.0 && !rs.id_done && st.initialized {
                         if !rs.id_started {
                             rs.id_started = true;
                             rs.id_t0 = ts;
@@ -919,6 +982,15 @@ impl<R: SlotineLiRegressor<4>> LeiteController<R> {
                             rs.a_ref,
                         );
                         rs.need_reacquire = true;
+                    }
+                    // R17: the position fit at the capture-time joint angles.
+                    if !table1 {
+                        if let Some(y) = measured_outputs(&p_meas, &self.o_c) {
+                            let phi = regressor_phi(&Trig::new(&theta_c));
+                            if rs.pfilt.update(&mut rs.proj, &phi, &y, ts, &rg.filter) {
+                                (st.a_perp, st.a_z) = leite_part(&rs.proj, self.axis);
+                            }
+                        }
                     }
                 }
             }
@@ -970,8 +1042,7 @@ impl<R: SlotineLiRegressor<4>> LeiteController<R> {
         let mut adapt = false;
         let mut hold = !st.vision_ok;
         if st.vision_ok {
-            let jp = j_perp_trig(&trig, &st.a_perp, self.axis);
-            let jz = j_z_trig(&trig, &st.a_z, self.axis);
+            let (jp, jz) = camera_jacobians(rg, rs, st, &trig, self.axis);
             // R9: the features now.
             let p_v = if rg.latency_comp {
                 let jv_m = feature_jacobian(&jp, &jz, &st.p_v, &self.o_c);
@@ -1052,8 +1123,11 @@ impl<R: SlotineLiRegressor<4>> LeiteController<R> {
                     d_p_hat = super::observer_rate(
                         &jpu, jzu, &p_v, &self.o_c, &st.e_xy, &st.e_o, &g.k_o, &g.k_xy,
                     );
-                    adapt = !in_dead_zone(&st.e_xy, &st.e_o, st.e_a, rs.w_a, rg.dead_zone_px);
-                    if adapt {
+                    let table1 = rg.camera_model == CameraModel::Table1;
+                    // R17: the camera is fitted at the frames (above), not by Table 1's laws.
+                    adapt = !table1
+                        || !in_dead_zone(&st.e_xy, &st.e_o, st.e_a, rs.w_a, rg.dead_zone_px);
+                    if adapt && table1 {
                         let ybp = y_bar_perp_from(&y_perp_trig(&trig, &u, self.axis), &p_v);
                         let ybz = y_bar_z_from(&y_z_trig(&trig, &u, self.axis), &p_v, &self.o_c);
                         (d_a_perp, d_a_z) = super::adaptation_rates(
@@ -1066,7 +1140,7 @@ impl<R: SlotineLiRegressor<4>> LeiteController<R> {
                             &Vector3::repeat(rs.gamma_z),
                         );
                     }
-                    if rg.sigma_mod > 0.0 {
+                    if table1 && rg.sigma_mod > 0.0 {
                         d_a_perp += sigma_modification(rg.sigma_mod, &st.a_perp, &rs.a_perp0);
                         d_a_z += sigma_modification(rg.sigma_mod, &st.a_z, &rs.a_z0);
                     }
@@ -1126,7 +1200,9 @@ impl<R: SlotineLiRegressor<4>> LeiteController<R> {
         }
         let ap = st.a_perp + d_a_perp * dt;
         let az = st.a_z + d_a_z * dt;
-        if ap.iter().chain(az.iter()).all(|v| v.is_finite()) {
+        if rg.camera_model == CameraModel::Table1
+            && ap.iter().chain(az.iter()).all(|v| v.is_finite())
+        {
             let (pp, pz) = rs.set.project(&ap, &az);
             if pp != ap || pz != az {
                 rs.events.projection_steps += 1;
