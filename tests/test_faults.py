@@ -79,10 +79,12 @@ CASES = {
 #: With the robust Leite law (merged since) the Rust plant passes 1 px of noise and the +300 px
 #: outlier; the 3-s occlusion still loses the track. The PyBullet marks stay (not strict) until
 #: those runs are measured one by one.
-FAILING: set[tuple[str, str, str]] = {
-    ("rust", "leite-translation", "marker_lost_3s"),
-    ("pybullet", "leite-translation", "marker_lost_3s"),
-}
+#: The 3-s occlusion (marked until R8's minimum-jerk transition): the arm held, but R8's
+#: exponential blend (T = 1 s) took 3.3 s to bring the 26 px the reference had moved during the
+#: occlusion under 1 px (9.2 s on the Rust plant). With the quintic of finite duration the
+#: error is under 1 px at 7.0 s on the Rust plant (docs/robustness.md, "Faults"). No case is
+#: marked now; the mechanism stays for the next law.
+FAILING: set[tuple[str, str, str]] = set()
 
 
 def _scenario(name: str, case: str) -> dict:

@@ -229,12 +229,13 @@ fn builtin_metrics_match_the_pre_refactor_values() {
         // The robust law with the integral action R13 (integral_ratio = 1); 0.1762053236341818 px
         // before it. With the per-joint velocity bound R14 and the velocity damper R15
         // (velocity_ratio = 0.4, damper_gain = 1): 0.1064 px and max |τ| 31.9 N·m (was
-        // 0.10952853112838477 px at the 39 N·m saturation).
+        // 0.10952853112838477 px at the 39 N·m saturation). With R8's minimum-jerk transition
+        // (was an exponential): 0.1064110 px, max |τ| 31.868 N·m (was 0.1064040, 31.860).
         (
             "leite-translation",
             None,
-            0.1064039993229522,
-            31.860303870631807,
+            0.1064110481379098,
+            31.86829799398617,
         ),
     ] {
         let (mut s, urdf) = if name == "leite-translation/printed" {

@@ -102,6 +102,9 @@ fn d_gate_reset_s() -> f64 {
 fn d_ref_blend_s() -> f64 {
     RobustGains::default().ref_blend_s
 }
+fn d_ref_blend_speed() -> f64 {
+    RobustGains::default().ref_blend_speed
+}
 fn d_true() -> bool {
     true
 }
@@ -192,10 +195,13 @@ pub struct LeiteConfig {
     pub gate_area_rel: f64,
     #[serde(default = "d_gate_reset_s")]
     pub gate_reset_s: f64,
-    /// Robust law: time constant (s) of the transition from the measured features to the
-    /// trajectory (start off the trajectory, resume after a loss).
+    /// Robust law (R8): shortest duration (s) of the transition from the measured features to
+    /// the trajectory (start off the trajectory, resume after a loss), and the bound on its
+    /// rate in marker sides per second (0: none) that lengthens it for a large offset.
     #[serde(default = "d_ref_blend_s")]
     pub ref_blend_s: f64,
+    #[serde(default = "d_ref_blend_speed")]
+    pub ref_blend_speed: f64,
     /// Robust law: compensate the camera latency with the joint motion since capture.
     #[serde(default = "d_true")]
     pub latency_comp: bool,
@@ -387,6 +393,7 @@ fn build(ctx: &BuildContext<'_>, table: &toml::Table) -> Result<Box<dyn Servo>> 
             gate_area_rel: g.gate_area_rel,
             gate_reset_s: g.gate_reset_s,
             ref_blend_s: g.ref_blend_s,
+            ref_blend_speed: g.ref_blend_speed,
             latency_comp: g.latency_comp,
             limit_gain: g.limit_gain,
             limit_margin: g.limit_margin,

@@ -126,6 +126,7 @@ impl LeiteGains {
             r.gate_area_rel,
             r.gate_reset_s,
             r.ref_blend_s,
+            r.ref_blend_speed,
             r.limit_gain,
             r.limit_margin,
             r.u_max,

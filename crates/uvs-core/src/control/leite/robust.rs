@@ -14,8 +14,9 @@
 //! * R5 [`in_dead_zone`] — adaptation frozen while the errors are inside a noise-sized ball;
 //! * R6 [`sigma_modification`] — optional leakage towards the initial estimate;
 //! * R7 [`innovation_gate`] — outlier rejection of detections by the observer innovation;
-//! * R8 [`blended_reference`] — a smooth, exponentially vanishing transition from the measured
-//!   features to the desired trajectory (start off the trajectory, resume after a loss);
+//! * R8 [`blended_reference`] / [`transition_duration`] — a smooth (minimum-jerk) transition of
+//!   finite duration from the measured features to the desired trajectory (start off the
+//!   trajectory, resume after a loss), lengthened when the offset is large;
 //! * R9 [`predict_features`] — latency compensation of the held measurement by the joint motion
 //!   since its capture time;
 //! * R10 [`joint_limit_velocity`] — the spare DoF keeps the joints inside their limits;
@@ -70,8 +71,10 @@ pub struct RobustGains {
     pub gate_min_px: f64,
     pub gate_area_rel: f64,
     pub gate_reset_s: f64,
-    /// Time constant (s) of [`blended_reference`].
+    /// Shortest duration (s) of [`blended_reference`]'s transition and the bound (marker sides
+    /// per second; 0: none) on its rate that lengthens it, see [`transition_duration`].
     pub ref_blend_s: f64,
+    pub ref_blend_speed: f64,
     /// Whether [`predict_features`] compensates the camera latency.
     pub latency_comp: bool,
     /// Joint-limit task of [`joint_limit_velocity`]: gain (rad/s at the limit) and margin (rad).
@@ -114,6 +117,7 @@ impl Default for RobustGains {
             gate_area_rel: 0.5,
             gate_reset_s: 0.5,
             ref_blend_s: 1.0,
+            ref_blend_speed: 2.0,
             latency_comp: true,
             limit_gain: 2.0,
             limit_margin: 0.35,
@@ -649,9 +653,14 @@ pub fn centroid_integral(
 }
 
 /// R8 (theory.md § Robust, "R8 reference transition"): the tracked reference
-/// `p_vd'(t) = p_vd(t) + δ e^{−(t−t₀)/T}`, `ṗ_vd' = ṗ_vd − (δ/T) e^{−(t−t₀)/T}`, with
-/// `δ = p_v(t₀) − p_vd(t₀)` the offset at (re)acquisition: it starts at the measured features and
-/// reaches the trajectory exponentially, with bounded rate `|δ|/T`.
+/// `p_vd'(t) = p_vd(t) + δ h(τ)`, `ṗ_vd' = ṗ_vd + δ h'(τ)/T`, with `δ = p_v(t₀) − p_vd(t₀)` the
+/// offset at (re)acquisition, `τ = (t − t₀)/T ∈ [0, 1]` and the quintic (minimum-jerk)
+/// `h = 1 − τ³(10 − 15τ + 6τ²)`, `h' = −30τ²(1 − τ)²`: it starts at the measured features,
+/// its rate starts and ends at the trajectory's (`h'(0) = h'(1) = 0`, `h''` too), its extra
+/// rate peaks at `15|δ|/(8T)` and it is on the trajectory exactly from `t₀ + T` on — the
+/// exponential `δe^{−(t−t₀)/T}` it replaces needed `T ln(|δ|/ε)` to come within ε (3.3 s for the
+/// 26 px a 3-s occlusion leaves, with T = 1 s). The duration comes from
+/// [`transition_duration`]. `T ≤ 0` (or NaN): no transition.
 pub fn blended_reference(
     r: &FeatureReference,
     delta: &Vector3<f64>,
@@ -661,10 +670,36 @@ pub fn blended_reference(
     if t_blend.is_nan() || t_blend <= 0.0 {
         return *r;
     }
-    let k = (-(elapsed.max(0.0)) / t_blend).exp();
+    // From t₀ + T on, x = 1: h = 0 and h' = 0 exactly (the trajectory itself).
+    let x = (elapsed.max(0.0) / t_blend).min(1.0);
+    let y = 1.0 - x;
+    let h = 1.0 - x * x * x * (10.0 - 15.0 * x + 6.0 * x * x);
+    let dh = -30.0 * x * x * y * y;
     FeatureReference {
-        p_vd: r.p_vd + delta * k,
-        dp_vd: r.dp_vd - delta * (k / t_blend),
+        p_vd: r.p_vd + delta * h,
+        dp_vd: r.dp_vd + delta * (dh / t_blend),
+    }
+}
+
+/// R8 (theory.md § Robust, "R8 reference transition"), its duration at (re)acquisition:
+/// `T = max(T_min, 15|δ_xy|/(8 v̄ √a), 15|δ_a|/(16 v̄ a))`, which keeps the extra rate
+/// `15|δ|/(8T)` of [`blended_reference`] within `v̄` marker sides per second on the centroid
+/// (a side is `√a` px) and on the side length (`|ȧ| = 2√a ṡ`). A long occlusion on a fast
+/// trajectory leaves a large `δ`: the transition then lasts longer instead of asking for a
+/// rate the velocity bounds R11/R14 would clip (the arm left behind its reference, the
+/// integral R13 winding up). `v̄ = 0`, no area or a non-finite offset: `T_min` (the bounds are
+/// then infinite or NaN, and a non-finite `T` falls back to `T_min`).
+pub fn transition_duration(delta: &Vector3<f64>, area: f64, t_min: f64, speed: f64) -> f64 {
+    let v_xy = speed * area.sqrt();
+    let v_a = 2.0 * speed * area;
+    let d_xy = Vector2::new(delta[0], delta[1]).norm();
+    let t = t_min
+        .max(1.875 * d_xy / v_xy)
+        .max(1.875 * delta[2].abs() / v_a);
+    if t.is_finite() {
+        t
+    } else {
+        t_min
     }
 }
 
@@ -742,7 +777,9 @@ pub struct RobustState {
     pub a_z0: Vector3<f64>,
     pub set: ParamSet,
     pub delta: Vector3<f64>,
+    /// R8: the start and the duration of the transition.
     pub t_blend0: f64,
+    pub t_blend: f64,
     pub theta_c: Vector4<f64>,
     pub gate_closed_since: Option<f64>,
     /// Frames the innovation gate let through (the safety layer counts `frames_accepted`).
@@ -780,6 +817,7 @@ impl RobustState {
             set: ParamSet::around(a_perp0, a_z0, rho),
             delta: Vector3::zeros(),
             t_blend0: 0.0,
+            t_blend: 0.0,
             theta_c: Vector4::zeros(),
             gate_closed_since: None,
             gated_in: 0,
@@ -983,10 +1021,12 @@ impl<R: SlotineLiRegressor<4>> LeiteController<R> {
                 // R8: start the transition from what is seen now; the observer restarts there.
                 st.p_hat_xy = Vector2::new(p_v[0], p_v[1]);
                 rs.delta = p_v - reference.p_vd;
+                rs.t_blend =
+                    transition_duration(&rs.delta, p_v[2], rg.ref_blend_s, rg.ref_blend_speed);
                 rs.t_blend0 = t;
                 rs.need_reacquire = false;
             }
-            let r = blended_reference(reference, &rs.delta, t - rs.t_blend0, rg.ref_blend_s);
+            let r = blended_reference(reference, &rs.delta, t - rs.t_blend0, rs.t_blend);
             let p_v_hat = Vector3::new(st.p_hat_xy[0], st.p_hat_xy[1], p_v[2]);
             let jv = feature_jacobian(&jp, &jz, &p_v_hat, &self.o_c);
             match scaled_damped_pinv(&jv, p_v[2], rg.pinv_eps_rel, rg.pinv_lambda_rel) {
@@ -1483,20 +1523,86 @@ mod tests {
         ));
     }
 
-    /// R8: the blended reference starts at the measured features, reaches the trajectory, and its
-    /// rate is that of the trajectory plus at most `|δ|/T`.
+    /// R8: the transition starts at the measured features with the trajectory's rate, follows
+    /// the quintic (hand values at τ = ½: `h = ½`, `h' = −15/8`), is on the trajectory exactly
+    /// from `t₀ + T` on, and its rate is the derivative of its position.
     #[test]
-    fn blended_reference_starts_at_the_measurement() {
+    fn blended_reference_starts_at_the_measurement_and_ends_on_the_trajectory() {
         let r = FeatureReference {
             p_vd: Vector3::new(100.0, 50.0, 900.0),
             dp_vd: Vector3::new(1.0, 2.0, 3.0),
         };
         let delta = Vector3::new(30.0, -10.0, 50.0);
-        let b0 = blended_reference(&r, &delta, 0.0, 1.0);
+        let t = 1.5;
+        let b0 = blended_reference(&r, &delta, 0.0, t);
         assert!((b0.p_vd - (r.p_vd + delta)).norm() < 1e-12);
-        assert!((b0.dp_vd - r.dp_vd).norm() <= delta.norm() + 1e-12);
-        let b = blended_reference(&r, &delta, 20.0, 1.0);
-        assert!((b.p_vd - r.p_vd).norm() < 1e-6);
+        assert!((b0.dp_vd - r.dp_vd).norm() < 1e-12);
+        let h = blended_reference(&r, &delta, 0.75, t);
+        let p = r.p_vd + delta * 0.5;
+        let v = r.dp_vd + delta * (-15.0 / 8.0 / t);
+        assert!((h.p_vd - p).norm() < 1e-12, "{} vs {}", h.p_vd, p);
+        assert!((h.dp_vd - v).norm() < 1e-12, "{} vs {}", h.dp_vd, v);
+        for e in [t, t + 1e-9, 20.0] {
+            assert_eq!(blended_reference(&r, &delta, e, t), r);
+        }
+        // Before t₀ (not called so, but defined): the start.
+        assert_eq!(blended_reference(&r, &delta, -0.5, t), b0);
+        let just = blended_reference(&r, &delta, t - 1e-6, t);
+        assert!((just.p_vd - r.p_vd).norm() < 1e-9 && (just.dp_vd - r.dp_vd).norm() < 1e-6);
+        // The rate is the time derivative of the position (central differences).
+        for k in 1..30 {
+            let e = t * k as f64 / 30.0;
+            let d = 1e-6;
+            let fd = (blended_reference(&r, &delta, e + d, t).p_vd
+                - blended_reference(&r, &delta, e - d, t).p_vd)
+                / (2.0 * d);
+            // (r itself does not move: its rate r.dp_vd is added on top.)
+            let an = blended_reference(&r, &delta, e, t).dp_vd - r.dp_vd;
+            assert!((fd - an).norm() < 1e-5, "at {e}: {fd} vs {an}");
+        }
+        // No transition: the trajectory itself.
+        for tb in [0.0, -1.0, f64::NAN] {
+            assert_eq!(blended_reference(&r, &delta, 0.0, tb), r);
+        }
+    }
+
+    /// R8: the duration keeps the quintic's peak extra rate `15|δ|/(8T)` within `v̄` marker
+    /// sides per second (hand values: a = 1600 px², a 40 px side; v̄ = 2: 80 px/s on the
+    /// centroid, 6400 px²/s on the area).
+    #[test]
+    fn transition_duration_bounds_the_rate_by_the_offset() {
+        let a = 1600.0;
+        // |δ_xy| = 50 px: 15·50/(8·80) = 1.17 s.
+        let small = Vector3::new(30.0, 40.0, 100.0);
+        assert_eq!(transition_duration(&small, a, 1.5, 2.0), 1.5);
+        assert!((transition_duration(&small, a, 1.0, 2.0) - 1.171875).abs() < 1e-12);
+        // 200 px: T = 15·200/(8·80) = 4.6875 s.
+        let big = Vector3::new(120.0, 160.0, 0.0);
+        let t = transition_duration(&big, a, 1.0, 2.0);
+        assert!((t - 4.6875).abs() < 1e-12, "{t}");
+        // The planned transition's peak extra rate is v̄ √a = 80 px/s (at τ = ½).
+        let rf = FeatureReference {
+            p_vd: Vector3::zeros(),
+            dp_vd: Vector3::zeros(),
+        };
+        let peak = (0..=1000)
+            .map(|k| {
+                let b = blended_reference(&rf, &big, t * k as f64 / 1e3, t);
+                Vector2::new(b.dp_vd[0], b.dp_vd[1]).norm()
+            })
+            .fold(0.0, f64::max);
+        assert!((peak - 80.0).abs() < 1e-9, "{peak}");
+        // The area: 16000 px² at 6400 px²/s: T = 15·16000/(8·6400) = 4.6875 s.
+        let area = Vector3::new(0.0, 0.0, 16000.0);
+        let t = transition_duration(&area, a, 1.0, 2.0);
+        assert!((t - 4.6875).abs() < 1e-12, "{t}");
+        // v̄ = 0, no area, a non-finite offset: the shortest duration (also with no offset).
+        assert_eq!(transition_duration(&big, a, 1.0, 0.0), 1.0);
+        assert_eq!(transition_duration(&Vector3::zeros(), a, 1.0, 0.0), 1.0);
+        assert_eq!(transition_duration(&big, 0.0, 1.0, 2.0), 1.0);
+        assert_eq!(transition_duration(&big, a, 1.0, f64::INFINITY), 1.0);
+        let nan = Vector3::new(f64::NAN, 0.0, f64::INFINITY);
+        assert_eq!(transition_duration(&nan, a, 1.0, 2.0), 1.0);
     }
 
     /// R10: inside the margin the joint-limit velocity points away from the limit; outside it

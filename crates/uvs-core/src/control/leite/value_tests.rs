@@ -460,6 +460,11 @@ fn leite_gains_validate_rejects_each_rule() {
         &neg,
     );
     check("robust.ref_blend_s", |g, v| g.robust.ref_blend_s = v, &neg);
+    check(
+        "robust.ref_blend_speed",
+        |g, v| g.robust.ref_blend_speed = v,
+        &neg,
+    );
     check("robust.limit_gain", |g, v| g.robust.limit_gain = v, &neg);
     check(
         "robust.limit_margin",
