@@ -291,8 +291,8 @@ pub fn saturate_slice(tau: &mut [f64], limits: &[f64]) -> bool {
 /// `τ_θ = S τ_q` and `Y_θᵀσ = Y_qᵀ(Sσ)`.
 pub struct ModelRegressor<const N: usize> {
     model: Model,
-    data: Data,
     sign: SVector<f64, N>,
+    kernel: dynamics::SlotineLiKernel<N>,
 }
 
 impl<const N: usize> ModelRegressor<N> {
@@ -305,8 +305,12 @@ impl<const N: usize> ModelRegressor<N> {
                 reason: "entries must be +1 or -1",
             });
         }
-        let data = Data::new(&model);
-        Ok(ModelRegressor { model, data, sign })
+        let kernel = dynamics::SlotineLiKernel::new(&model, &sign.data.0[0])?;
+        Ok(ModelRegressor {
+            model,
+            sign,
+            kernel,
+        })
     }
 
     /// The wrapped model.
@@ -336,29 +340,18 @@ impl<const N: usize> SlotineLiRegressor<N> for ModelRegressor<N> {
         tau: &mut SVector<f64, N>,
         grad: &mut [f64],
     ) -> Result<()> {
-        let s = &self.sign;
-        let (q, dq, dq_r, ddq_r) = (
-            q.component_mul(s),
-            dq.component_mul(s),
-            dq_r.component_mul(s),
-            ddq_r.component_mul(s),
-        );
-        let sig = sigma.component_mul(s);
-        // One kinematic and one forward pass for both products.
-        dynamics::slotine_li_and_transpose_mul(
-            &self.model,
-            &mut self.data,
-            q.as_slice(),
-            dq.as_slice(),
-            dq_r.as_slice(),
-            ddq_r.as_slice(),
-            Some(params),
-            sig.as_slice(),
-            tau.as_mut_slice(),
+        // One kinematic, one forward and one backward pass for both products, on stack
+        // arrays, with the sign map folded into the kernel's axes.
+        self.kernel.torque_and_gradient(
+            &q.data.0[0],
+            &dq.data.0[0],
+            &dq_r.data.0[0],
+            &ddq_r.data.0[0],
+            params,
+            &sigma.data.0[0],
+            &mut tau.data.0[0],
             grad,
-        )?;
-        tau.component_mul_assign(s);
-        Ok(())
+        )
     }
 }
 

@@ -9,7 +9,8 @@
 //! * Algorithms (all allocation-free, all returning [`crate::Result`]):
 //!   [`forward_kinematics`], [`link_pose`], [`link_poses`], [`point_jacobian`], [`rnea`], [`mass_matrix`],
 //!   [`coriolis_matrix`], [`gravity`], [`slotine_li`], [`regressor`],
-//!   [`regressor_transpose_mul`], [`forward_dynamics`].
+//!   [`regressor_transpose_mul`], [`forward_dynamics`]; [`SlotineLiKernel`] — the two products
+//!   of an adaptive Slotine–Li law for a fixed number of joints, on stack arrays.
 //! * [`inertial`] — the 10 inertial parameters per body ↔ (mass, centre of mass, inertia), and the
 //!   physical-consistency test.
 //!
@@ -22,6 +23,7 @@
 //! Wang & Liu (eqs. 10, 33, 34, `F`) require.
 
 mod algorithms;
+mod fused;
 pub mod inertial;
 pub mod spatial;
 #[cfg(test)]
@@ -34,6 +36,7 @@ pub use algorithms::{
     link_points_jacobians, link_pose, link_poses, mass_matrix, point_jacobian, regressor,
     regressor_transpose_mul, rnea, slotine_li, slotine_li_and_transpose_mul, solve_last_mass,
 };
+pub use fused::SlotineLiKernel;
 pub use inertial::{is_physically_consistent, pseudo_inertia, Inertial};
 pub use spatial::{RigidInertia, Sv, Transform};
 

@@ -946,3 +946,164 @@ fn reused_kinematics_follow_the_model_and_q() {
     rnea(&m2, &mut Data::new(&m2), &q, &q, &q, &mut t3).unwrap();
     assert_eq!(t2, t3);
 }
+
+/// Largest `|a − b|` over `max |b|` (0 when both vanish).
+fn rel_err(a: &[f64], b: &[f64]) -> f64 {
+    let scale = b.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+    let err = a
+        .iter()
+        .zip(b)
+        .fold(0.0f64, |m, (x, y)| m.max((x - y).abs()));
+    if err == 0.0 {
+        0.0
+    } else {
+        err / scale
+    }
+}
+
+/// One model's check of [`SlotineLiKernel`] against the slice-based fused pass and the explicit
+/// regressor, on random states, parameters and sign maps; returns the worst relative errors of
+/// τ and Yᵀσ (either reference).
+fn kernel_against_references<const N: usize>(model: &Model, rng: &mut Rng, draws: usize) -> f64 {
+    assert_eq!(model.dof(), N);
+    let mut data = Data::new(model);
+    let mut worst = 0.0f64;
+    for d in 0..draws {
+        let mut sign = [1.0; N];
+        for s in sign.iter_mut() {
+            if rng.next() < 0.5 {
+                *s = -1.0;
+            }
+        }
+        let kernel = SlotineLiKernel::<N>::new(model, &sign).unwrap();
+        let arr = |v: Vec<f64>| -> [f64; N] { v.try_into().unwrap() };
+        let (th, dth) = (arr(rng.vec(N, 3.0)), arr(rng.vec(N, 2.0)));
+        let (dthr, ddthr) = (arr(rng.vec(N, 2.0)), arr(rng.vec(N, 4.0)));
+        // σ from the law (θ̇ − θ̇_r), or independent, or tiny next to θ̇ (converged tracking)
+        let sig: [f64; N] = match d % 3 {
+            0 => std::array::from_fn(|i| dth[i] - dthr[i]),
+            1 => arr(rng.vec(N, 1.0)),
+            _ => arr(rng.vec(N, 1e-6)),
+        };
+        let p = rng.params(N);
+        let (mut tau, mut grad) = ([0.0; N], vec![0.0; 10 * N]);
+        kernel
+            .torque_and_gradient(&th, &dth, &dthr, &ddthr, &p, &sig, &mut tau, &mut grad)
+            .unwrap();
+        // The model's convention: q = sign ∘ θ, τ_θ = sign ∘ τ_q, Y_θᵀσ = Y_qᵀ(sign ∘ σ).
+        let to_q = |x: &[f64; N]| -> Vec<f64> { (0..N).map(|i| sign[i] * x[i]).collect() };
+        let (q, dq, dqr, ddqr, sq) = (to_q(&th), to_q(&dth), to_q(&dthr), to_q(&ddthr), to_q(&sig));
+        let (mut tau_q, mut grad_old) = (vec![0.0; N], vec![0.0; 10 * N]);
+        slotine_li_and_transpose_mul(
+            model,
+            &mut data,
+            &q,
+            &dq,
+            &dqr,
+            &ddqr,
+            Some(&p),
+            &sq,
+            &mut tau_q,
+            &mut grad_old,
+        )
+        .unwrap();
+        let tau_old: Vec<f64> = (0..N).map(|i| sign[i] * tau_q[i]).collect();
+        let y = reg(model, &mut data, &q, &dq, &dqr, &ddqr);
+        let tau_y: Vec<f64> = (&y * DVector::from_column_slice(&p))
+            .iter()
+            .enumerate()
+            .map(|(i, t)| sign[i] * t)
+            .collect();
+        let grad_y: Vec<f64> = (y.transpose() * DVector::from_vec(sq))
+            .iter()
+            .copied()
+            .collect();
+        for (what, got, want) in [
+            ("τ vs fused pass", &tau[..], &tau_old[..]),
+            ("τ vs explicit Y·π", &tau[..], &tau_y[..]),
+            ("Yᵀσ vs fused pass", &grad[..], &grad_old[..]),
+            ("Yᵀσ vs explicit Yᵀσ", &grad[..], &grad_y[..]),
+        ] {
+            let e = rel_err(got, want);
+            assert!(
+                e <= 1e-12,
+                "{what} (draw {d}, sign {sign:?}): relative error {e:e}\n{got:?}\n{want:?}"
+            );
+            worst = worst.max(e);
+        }
+    }
+    worst
+}
+
+/// The fixed-size kernel gives the products of the slice-based fused pass and of the explicit
+/// regressor (`S Y_q(Sθ, …) π` and `Y_qᵀ(Sσ)`) to 1e-12 relative, on the Gen3 (7 and 4 joints),
+/// the seed variant and the oblique arm (no axis-aligned joint), URDF and random parameters,
+/// random sign maps, and σ of the law, independent or 10⁻⁶ of θ̇.
+#[test]
+fn slotine_li_kernel_equals_the_fused_pass_and_the_explicit_regressor() {
+    let mut rng = Rng(0x0bad_cafe_1234_5678);
+    let mut worst = 0.0f64;
+    for model in models_with_random_params(&mut rng) {
+        worst = worst.max(match model.dof() {
+            4 => kernel_against_references::<4>(&model, &mut rng, 60),
+            7 => kernel_against_references::<7>(&model, &mut rng, 60),
+            n => panic!("unexpected dof {n}"),
+        });
+    }
+    eprintln!("SlotineLiKernel: worst relative error {worst:e}");
+}
+
+/// The kernel refuses what the slice-based pass refuses, with the same error, and writes
+/// nothing then.
+#[test]
+fn slotine_li_kernel_errors_are_those_of_the_fused_pass() {
+    let model = oblique();
+    let mut data = Data::new(&model);
+    let kernel = SlotineLiKernel::<4>::new(&model, &[1.0; 4]).unwrap();
+    assert!(SlotineLiKernel::<3>::new(&model, &[1.0; 3]).is_err());
+    assert!(SlotineLiKernel::<4>::new(&model, &[1.0, 0.5, 1.0, 1.0]).is_err());
+    let p = model.parameters().to_vec();
+    let ok = [0.1, -0.2, 0.3, 0.4];
+    for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+        for which in 0..6 {
+            let mut xs = [ok; 5];
+            let mut pp = p.clone();
+            if which < 5 {
+                xs[which][2] = bad;
+            } else {
+                pp[17] = bad;
+            }
+            let (mut tau, mut grad) = ([7.0; 4], vec![7.0; 40]);
+            let got = kernel
+                .torque_and_gradient(
+                    &xs[0], &xs[1], &xs[2], &xs[3], &pp, &xs[4], &mut tau, &mut grad,
+                )
+                .unwrap_err();
+            let (mut t2, mut g2) = (vec![0.0; 4], vec![0.0; 40]);
+            let want = slotine_li_and_transpose_mul(
+                &model,
+                &mut data,
+                &xs[0],
+                &xs[1],
+                &xs[2],
+                &xs[3],
+                Some(&pp),
+                &xs[4],
+                &mut t2,
+                &mut g2,
+            )
+            .unwrap_err();
+            assert_eq!(got, want, "input {which} = {bad}");
+            assert_eq!(tau, [7.0; 4]);
+            assert!(grad.iter().all(|g| *g == 7.0));
+        }
+    }
+    let (mut tau, mut grad) = ([0.0; 4], vec![0.0; 39]);
+    assert!(kernel
+        .torque_and_gradient(&ok, &ok, &ok, &ok, &p, &ok, &mut tau, &mut grad)
+        .is_err());
+    let mut grad = vec![0.0; 40];
+    assert!(kernel
+        .torque_and_gradient(&ok, &ok, &ok, &ok, &p[..39], &ok, &mut tau, &mut grad)
+        .is_err());
+}

@@ -1,0 +1,446 @@
+//! The two Slotine–Li products of an adaptive torque law, `τ = Y(q, q̇, q̇_r, q̈_r)·π` and
+//! `Yᵀσ`, for a chain of a compile-time number of joints: one kinematic, one forward and one
+//! backward pass on fixed-size arrays (no explicit regressor, nothing on the heap), the
+//! recursive formulation of Niemeyer & Slotine ("Performance in adaptive manipulator control",
+//! IJRR 10(2), 1991) with the Christoffel-consistent body force of
+//! [`super::slotine_li`] (the same arithmetic as [`super::slotine_li_and_transpose_mul`], up to
+//! rounding; tested against it and against the explicit [`super::regressor`]).
+//!
+//! Body i's quantities are in its own frame. Per joint the constant parts of the joint
+//! transform are precomputed: with `R_t` the tree rotation and `K = [a]×` the joint axis,
+//! `R_t·Rot(a, q) = R_t(I + K²) + cos q·(−R_t K²) + sin q·(R_t K)` (Rodrigues), so a joint
+//! rotation costs one `sin_cos` and 18 multiply-adds. A per-joint sign map `q = sign ∘ θ` is
+//! folded into the axes (`Rot(a, sθ) = Rot(s a, θ)`, `S q̇ = (s a) θ̇`, `s τ = (s a)ᵀ f`), so the
+//! kernel works in the controller's joint convention directly.
+
+// Index loops over the parallel per-joint arrays read better than zipped iterators.
+#![allow(clippy::needless_range_loop)]
+
+use super::Model;
+use crate::error::{check_finite, check_len};
+use crate::{Result, UvsError};
+
+type V3 = [f64; 3];
+/// Row-major 3×3: `m[r][c]`.
+type M3 = [[f64; 3]; 3];
+
+#[inline(always)]
+fn cross(a: &V3, b: &V3) -> V3 {
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
+}
+
+#[inline(always)]
+fn dot(a: &V3, b: &V3) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
+#[inline(always)]
+fn add(a: &V3, b: &V3) -> V3 {
+    [a[0] + b[0], a[1] + b[1], a[2] + b[2]]
+}
+
+#[inline(always)]
+fn sub(a: &V3, b: &V3) -> V3 {
+    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+}
+
+#[inline(always)]
+fn scale(a: &V3, s: f64) -> V3 {
+    [a[0] * s, a[1] * s, a[2] * s]
+}
+
+/// `m·x`.
+#[inline(always)]
+fn mul(m: &M3, x: &V3) -> V3 {
+    [dot(&m[0], x), dot(&m[1], x), dot(&m[2], x)]
+}
+
+/// `mᵀ·x`.
+#[inline(always)]
+fn tmul(m: &M3, x: &V3) -> V3 {
+    [
+        m[0][0] * x[0] + m[1][0] * x[1] + m[2][0] * x[2],
+        m[0][1] * x[0] + m[1][1] * x[1] + m[2][1] * x[2],
+        m[0][2] * x[0] + m[1][2] * x[1] + m[2][2] * x[2],
+    ]
+}
+
+/// A spatial motion or force vector `[angular; linear]` (Featherstone's convention, as
+/// [`super::Sv`]).
+#[derive(Clone, Copy, Debug, Default)]
+struct S6 {
+    a: V3,
+    l: V3,
+}
+
+impl S6 {
+    const ZERO: S6 = S6 {
+        a: [0.0; 3],
+        l: [0.0; 3],
+    };
+
+    /// Motion cross product `self × m` = `[ω×m_a ; ω×m_l + v×m_a]`.
+    #[inline(always)]
+    fn cross_motion(&self, m: &S6) -> S6 {
+        S6 {
+            a: cross(&self.a, &m.a),
+            l: add(&cross(&self.a, &m.l), &cross(&self.l, &m.a)),
+        }
+    }
+
+    /// Force cross product `self ×* f` = `[ω×f_a + v×f_l ; ω×f_l]`.
+    #[inline(always)]
+    fn cross_force(&self, f: &S6) -> S6 {
+        S6 {
+            a: add(&cross(&self.a, &f.a), &cross(&self.l, &f.l)),
+            l: cross(&self.a, &f.l),
+        }
+    }
+}
+
+/// The constant parts of one joint (see the module documentation).
+#[derive(Clone, Copy, Debug, Default)]
+struct Joint {
+    /// `R_t(I + K²)`, `−R_t K²`, `R_t K` with the signed axis.
+    p0: M3,
+    p1: M3,
+    p2: M3,
+    /// Joint frame origin in the parent body's frame.
+    p: V3,
+    /// Signed joint axis in the body frame.
+    axis: V3,
+}
+
+/// One spatial vector per body, component-major (`a[k][i]`: component k of body i), so that a
+/// loop over the bodies doing the same arithmetic on each is vectorised across bodies.
+#[derive(Clone, Copy, Debug)]
+struct Soa6<const N: usize> {
+    a: [[f64; N]; 3],
+    l: [[f64; N]; 3],
+}
+
+impl<const N: usize> Soa6<N> {
+    const ZERO: Soa6<N> = Soa6 {
+        a: [[0.0; N]; 3],
+        l: [[0.0; N]; 3],
+    };
+
+    #[inline(always)]
+    fn get(&self, i: usize) -> S6 {
+        S6 {
+            a: [self.a[0][i], self.a[1][i], self.a[2][i]],
+            l: [self.l[0][i], self.l[1][i], self.l[2][i]],
+        }
+    }
+
+    #[inline(always)]
+    fn set(&mut self, i: usize, x: &S6) {
+        for k in 0..3 {
+            self.a[k][i] = x.a[k];
+            self.l[k][i] = x.l[k];
+        }
+    }
+}
+
+/// The fused Slotine–Li kernel of an `N`-joint [`Model`] (see the module documentation).
+#[derive(Clone, Debug)]
+pub struct SlotineLiKernel<const N: usize> {
+    joints: [Joint; N],
+    /// Gravity acceleration in the base frame.
+    gravity: V3,
+}
+
+/// The 3×3 entries of a nalgebra matrix, row-major.
+fn m3(m: &nalgebra::Matrix3<f64>) -> M3 {
+    let mut o = [[0.0; 3]; 3];
+    for r in 0..3 {
+        for c in 0..3 {
+            o[r][c] = m[(r, c)];
+        }
+    }
+    o
+}
+
+/// `m·x` on a motion vector's parent coordinates → child coordinates: `ᶜXₚ m = [Rᵀm_a ;
+/// Rᵀ(m_l − p×m_a)]` (Featherstone's motion transform, as [`super::Transform::motion_to_child`]).
+#[inline(always)]
+fn motion_to_child(r: &M3, p: &V3, m: &S6) -> S6 {
+    S6 {
+        a: tmul(r, &m.a),
+        l: tmul(r, &sub(&m.l, &cross(p, &m.a))),
+    }
+}
+
+/// `∂(yᵀ I(π) u)/∂π` = `A(u)ᵀy` of [`super::spatial::inertia_regressor_transpose_mul`]:
+/// `[y_l·u_l ; u_l×y_a − u_a×y_l ; y_a ⊗ u_a (symmetrised)]`.
+#[inline(always)]
+fn inertia_gradient(u: &S6, y: &S6) -> [f64; 10] {
+    let (w, v) = (&u.a, &u.l);
+    let (ya, yl) = (&y.a, &y.l);
+    let h = sub(&cross(v, ya), &cross(w, yl));
+    [
+        dot(yl, v),
+        h[0],
+        h[1],
+        h[2],
+        ya[0] * w[0],
+        ya[0] * w[1] + ya[1] * w[0],
+        ya[0] * w[2] + ya[2] * w[0],
+        ya[1] * w[1],
+        ya[1] * w[2] + ya[2] * w[1],
+        ya[2] * w[2],
+    ]
+}
+
+/// `I·u = [I_o ω + h×v ; m v − h×ω]` for the 10 inertial parameters
+/// `[m, h_x, h_y, h_z, I_xx, I_xy, I_xz, I_yy, I_yz, I_zz]` about the body origin
+/// ([`super::RigidInertia::mul`]).
+#[inline(always)]
+fn inertia_mul(p: &[f64; 10], u: &S6) -> S6 {
+    let h = [p[1], p[2], p[3]];
+    let w = &u.a;
+    let io_w = [
+        p[4] * w[0] + p[5] * w[1] + p[6] * w[2],
+        p[5] * w[0] + p[7] * w[1] + p[8] * w[2],
+        p[6] * w[0] + p[8] * w[1] + p[9] * w[2],
+    ];
+    S6 {
+        a: add(&io_w, &cross(&h, &u.l)),
+        l: sub(&scale(&u.l, p[0]), &cross(&h, w)),
+    }
+}
+
+/// Whether every entry is finite (one pass, no early exit: `x·0` is `NaN` for `±∞`/`NaN`).
+#[inline(always)]
+fn all_finite(xs: &[f64]) -> bool {
+    let mut acc = 0.0;
+    for x in xs {
+        acc += x * 0.0;
+    }
+    acc == 0.0
+}
+
+impl<const N: usize> SlotineLiKernel<N> {
+    /// The kernel of `model` (dof `N`) in the joint convention `q_model = sign ∘ θ` (entries
+    /// ±1).
+    pub fn new(model: &Model, sign: &[f64; N]) -> Result<Self> {
+        check_len("model.dof", N, model.dof())?;
+        if sign.iter().any(|s| *s != 1.0 && *s != -1.0) {
+            return Err(UvsError::Domain {
+                arg: "sign",
+                reason: "entries must be +1 or -1",
+            });
+        }
+        let mut joints = [Joint::default(); N];
+        for i in 0..N {
+            let a = model.axes[i] * sign[i];
+            let xt = &model.x_tree[i];
+            let k = super::spatial::skew(&a);
+            let k2 = k * k;
+            let rt = xt.r;
+            joints[i] = Joint {
+                p0: m3(&(rt + rt * k2)),
+                p1: m3(&(-(rt * k2))),
+                p2: m3(&(rt * k)),
+                p: [xt.p.x, xt.p.y, xt.p.z],
+                axis: [a.x, a.y, a.z],
+            };
+        }
+        let g = model.gravity;
+        Ok(SlotineLiKernel {
+            joints,
+            gravity: [g.x, g.y, g.z],
+        })
+    }
+
+    /// Number of inertial parameters (10 per body).
+    pub fn n_params(&self) -> usize {
+        10 * N
+    }
+
+    /// `τ = Y(θ, θ̇, θ̇_r, θ̈_r)·π` into `tau` and `Yᵀσ` into `grad` (length 10N), with Y the
+    /// Slotine–Li regressor of [`super::regressor`] (`Yπ = M θ̈_r + C(θ, θ̇) θ̇_r + g`, C
+    /// Christoffel-consistent): Leite–Lizarralde Table 1 (`τ = Y_d â_d − K_D σ`,
+    /// `â̇_d = −Γ_d Y_dᵀ σ`), Wang & Liu eqs. (10), (33)–(34).
+    ///
+    /// Forward (body frames, base acceleration `−g`): `v_i = X_i v_{i−1} + S_i θ̇_i`,
+    /// `v_{r,i} = X_i v_{r,i−1} + S_i θ̇_{r,i}`, `a_{r,i} = X_i a_{r,i−1} + S_i θ̈_{r,i} +
+    /// v_{r,i} × S_i θ̇_i`, `w_i = X_i w_{i−1} + S_i σ_i`. Backward: the body force
+    /// `f_i = I_i a'_i + ½(v_i ×* I_i v_{r,i} + v_{r,i} ×* I_i v_i)` with
+    /// `a'_i = a_{r,i} + ½ v_i × v_{r,i}`, plus the children's forces; `τ_i = S_iᵀ f_i`; and body
+    /// i's block of `Yᵀσ`, `K_iᵀ w_i = A(a'_i)ᵀ w_i − ½(A(v_{r,i})ᵀ(v_i×w_i) + A(v_i)ᵀ(v_{r,i}×w_i))`
+    /// (`I u = A(u)π`, `(u×*)ᵀ = −u×`), accumulated body by body without forming `K_i`.
+    ///
+    /// Fails (before writing anything) on a non-finite input or a wrong `params`/`grad` length;
+    /// allocates nothing.
+    #[allow(clippy::too_many_arguments)]
+    pub fn torque_and_gradient(
+        &self,
+        q: &[f64; N],
+        dq: &[f64; N],
+        dq_r: &[f64; N],
+        ddq_r: &[f64; N],
+        params: &[f64],
+        sigma: &[f64; N],
+        tau: &mut [f64; N],
+        grad: &mut [f64],
+    ) -> Result<()> {
+        self.check(q, dq, dq_r, ddq_r, params, sigma, grad)?;
+        // The joint angles' sines and cosines first: no call inside the passes (every vector
+        // register is caller-saved, so a call there spills the whole state).
+        let mut sc = [[0.0; 2]; N];
+        for i in 0..N {
+            let (s, c) = q[i].sin_cos();
+            sc[i] = [s, c];
+        }
+        // 1. Kinematics and forward pass (sequential along the chain): body i's rotation in
+        // its parent, v, v_r, a_r and w, in body coordinates.
+        let mut rot = [[[0.0; 3]; 3]; N];
+        let (mut sv, mut svr, mut sar, mut sw) = (
+            Soa6::<N>::ZERO,
+            Soa6::<N>::ZERO,
+            Soa6::<N>::ZERO,
+            Soa6::<N>::ZERO,
+        );
+        let (mut v, mut vr, mut ar, mut w) = (S6::ZERO, S6::ZERO, S6::ZERO, S6::ZERO);
+        for i in 0..N {
+            let j = &self.joints[i];
+            let [s, c] = sc[i];
+            let mut r = [[0.0; 3]; 3];
+            for a in 0..3 {
+                for b in 0..3 {
+                    r[a][b] = j.p0[a][b] + c * j.p1[a][b] + s * j.p2[a][b];
+                }
+            }
+            let ax = &j.axis;
+            let vj = scale(ax, dq[i]);
+            if i == 0 {
+                // The base is at rest and accelerates at −g.
+                let ag = S6 {
+                    a: [0.0; 3],
+                    l: scale(&self.gravity, -1.0),
+                };
+                ar = motion_to_child(&r, &j.p, &ag);
+            } else {
+                v = motion_to_child(&r, &j.p, &v);
+                vr = motion_to_child(&r, &j.p, &vr);
+                ar = motion_to_child(&r, &j.p, &ar);
+                w = motion_to_child(&r, &j.p, &w);
+            }
+            v.a = add(&v.a, &vj);
+            vr.a = add(&vr.a, &scale(ax, dq_r[i]));
+            w.a = add(&w.a, &scale(ax, sigma[i]));
+            // a_r += S q̈_r + v_r × (S q̇)   (S q̇ = [a q̇; 0])
+            ar.a = add(&add(&ar.a, &scale(ax, ddq_r[i])), &cross(&vr.a, &vj));
+            ar.l = add(&ar.l, &cross(&vr.l, &vj));
+            rot[i] = r;
+            sv.set(i, &v);
+            svr.set(i, &vr);
+            sar.set(i, &ar);
+            sw.set(i, &w);
+        }
+        // 2. Every body's own terms (independent across bodies: one loop, vectorised across
+        // them): the body force and body i's block of Yᵀσ.
+        let mut pm = [[0.0; N]; 10];
+        for i in 0..N {
+            for k in 0..10 {
+                pm[k][i] = params.get(10 * i + k).copied().unwrap_or(0.0);
+            }
+        }
+        let mut sf = Soa6::<N>::ZERO;
+        let mut gm = [[0.0; N]; 10];
+        for i in 0..N {
+            let (v, vr, ar, w) = (sv.get(i), svr.get(i), sar.get(i), sw.get(i));
+            let mut p = [0.0; 10];
+            for k in 0..10 {
+                p[k] = pm[k][i];
+            }
+            let hv = v.cross_motion(&vr);
+            let a1 = S6 {
+                a: add(&ar.a, &scale(&hv.a, 0.5)),
+                l: add(&ar.l, &scale(&hv.l, 0.5)),
+            };
+            let fa = inertia_mul(&p, &a1);
+            let g1 = v.cross_force(&inertia_mul(&p, &vr));
+            let g2 = vr.cross_force(&inertia_mul(&p, &v));
+            sf.set(
+                i,
+                &S6 {
+                    a: add(&fa.a, &scale(&add(&g1.a, &g2.a), 0.5)),
+                    l: add(&fa.l, &scale(&add(&g1.l, &g2.l), 0.5)),
+                },
+            );
+            let g = inertia_gradient(&a1, &w);
+            let pg = inertia_gradient(&vr, &v.cross_motion(&w));
+            let rg = inertia_gradient(&v, &vr.cross_motion(&w));
+            for k in 0..10 {
+                gm[k][i] = g[k] - 0.5 * (pg[k] + rg[k]);
+            }
+        }
+        for i in 0..N {
+            if let Some(out) = grad.get_mut(10 * i..10 * i + 10) {
+                for k in 0..10 {
+                    out[k] = gm[k][i];
+                }
+            }
+        }
+        // 3. Backward pass (sequential): f_i = body force + ᵢ₊₁X* f_{i+1}, τ_i = S_iᵀ f_i.
+        let mut child = S6::ZERO;
+        for i in (0..N).rev() {
+            let mut f = sf.get(i);
+            if i + 1 < N {
+                f.a = add(&f.a, &child.a);
+                f.l = add(&f.l, &child.l);
+            }
+            tau[i] = dot(&self.joints[i].axis, &f.a);
+            // Transported to the parent: ᵖX*꜀ f = [R f_a + p × R f_l ; R f_l].
+            let r = &rot[i];
+            let rf = mul(r, &f.l);
+            child = S6 {
+                a: add(&mul(r, &f.a), &cross(&self.joints[i].p, &rf)),
+                l: rf,
+            };
+        }
+        Ok(())
+    }
+
+    /// The input checks of [`SlotineLiKernel::torque_and_gradient`], in the order and with the
+    /// errors of [`super::slotine_li_and_transpose_mul`].
+    #[allow(clippy::too_many_arguments)]
+    #[inline]
+    fn check(
+        &self,
+        q: &[f64; N],
+        dq: &[f64; N],
+        dq_r: &[f64; N],
+        ddq_r: &[f64; N],
+        params: &[f64],
+        sigma: &[f64; N],
+        grad: &[f64],
+    ) -> Result<()> {
+        if params.len() == 10 * N
+            && grad.len() == 10 * N
+            && all_finite(q)
+            && all_finite(dq)
+            && all_finite(dq_r)
+            && all_finite(ddq_r)
+            && all_finite(sigma)
+            && all_finite(params)
+        {
+            return Ok(());
+        }
+        check_finite("sigma", sigma)?;
+        check_len("params", 10 * N, params.len())?;
+        check_finite("params", params)?;
+        check_len("out", 10 * N, grad.len())?;
+        check_finite("q", q)?;
+        check_finite("dq", dq)?;
+        check_finite("dq_r", dq_r)?;
+        check_finite("ddq_r", ddq_r)?;
+        Ok(())
+    }
+}
