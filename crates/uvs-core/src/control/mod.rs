@@ -57,6 +57,8 @@ pub struct LinkPoints {
     link: usize,
     points: [[f64; 3]; crate::wang_liu::K_MAX],
     k: usize,
+    /// The fixed-size Slotine–Li kernel of `kin` (arms of 1–7 joints).
+    kernel: Option<dynamics::ChainKernel>,
 }
 
 impl LinkPoints {
@@ -75,12 +77,14 @@ impl LinkPoints {
         let mut pts = [[0.0; 3]; crate::wang_liu::K_MAX];
         pts[..points.len()].copy_from_slice(points);
         let data = Data::new(&kin);
+        let kernel = dynamics::ChainKernel::new(&kin)?;
         Ok(LinkPoints {
             kin,
             data,
             link,
             points: pts,
             k: points.len(),
+            kernel,
         })
     }
 
@@ -127,8 +131,8 @@ impl LinkPoints {
     }
 
     /// The Slotine–Li products `τ = Y(q, q̇, q̇_r, q̈_r) π` and `Yᵀσ` on the kinematic model
-    /// (as [`ChainRegressor::torque_and_gradient`]), sharing this workspace's kinematics: after
-    /// [`LinkPoints::evaluate`] at the same q no kinematic pass is repeated.
+    /// (as [`ChainRegressor::torque_and_gradient`]), by the fixed-size
+    /// [`dynamics::SlotineLiKernel`] (Wang & Liu eqs. (10), (33)–(34): `F φ̂` and `Fᵀ s_q`).
     #[allow(clippy::too_many_arguments)]
     pub fn torque_and_gradient(
         &mut self,
@@ -141,6 +145,13 @@ impl LinkPoints {
         tau: &mut [f64],
         grad: &mut [f64],
     ) -> Result<()> {
+        // The fixed-size kernel (its own joint rotations from sin/cos: cheaper than reusing the
+        // workspace's); the slice-based pass for a slice of another length (its error).
+        if let Some(k) = &self.kernel {
+            if let Some(r) = k.torque_and_gradient(q, dq, dq_r, ddq_r, params, sigma, tau, grad) {
+                return r;
+            }
+        }
         dynamics::slotine_li_and_transpose_mul(
             &self.kin,
             &mut self.data,

@@ -444,3 +444,86 @@ impl<const N: usize> SlotineLiKernel<N> {
         Ok(())
     }
 }
+
+/// A [`SlotineLiKernel`] for a chain of 1 to 7 joints chosen at run time, on slices (the
+/// point-feature laws take any arm of 1–7 joints).
+#[derive(Clone, Debug)]
+pub enum ChainKernel {
+    J1(SlotineLiKernel<1>),
+    J2(SlotineLiKernel<2>),
+    J3(SlotineLiKernel<3>),
+    J4(SlotineLiKernel<4>),
+    J5(SlotineLiKernel<5>),
+    J6(SlotineLiKernel<6>),
+    J7(SlotineLiKernel<7>),
+}
+
+/// `s` as a fixed-size array reference (`None` on another length).
+#[inline(always)]
+fn arr<const N: usize>(s: &[f64]) -> Option<&[f64; N]> {
+    s.try_into().ok()
+}
+
+impl ChainKernel {
+    /// The kernel of `model` in its own joint convention; `None` for more than 7 joints.
+    pub fn new(model: &Model) -> Result<Option<ChainKernel>> {
+        Ok(Some(match model.dof() {
+            1 => ChainKernel::J1(SlotineLiKernel::new(model, &[1.0; 1])?),
+            2 => ChainKernel::J2(SlotineLiKernel::new(model, &[1.0; 2])?),
+            3 => ChainKernel::J3(SlotineLiKernel::new(model, &[1.0; 3])?),
+            4 => ChainKernel::J4(SlotineLiKernel::new(model, &[1.0; 4])?),
+            5 => ChainKernel::J5(SlotineLiKernel::new(model, &[1.0; 5])?),
+            6 => ChainKernel::J6(SlotineLiKernel::new(model, &[1.0; 6])?),
+            7 => ChainKernel::J7(SlotineLiKernel::new(model, &[1.0; 7])?),
+            _ => return Ok(None),
+        }))
+    }
+
+    /// [`SlotineLiKernel::torque_and_gradient`] on slices of the model's dof. Returns `None`
+    /// (having written nothing) when a joint-space slice has another length, so that the caller
+    /// reports the error of [`super::slotine_li_and_transpose_mul`].
+    #[allow(clippy::too_many_arguments)]
+    #[inline]
+    pub fn torque_and_gradient(
+        &self,
+        q: &[f64],
+        dq: &[f64],
+        dq_r: &[f64],
+        ddq_r: &[f64],
+        params: &[f64],
+        sigma: &[f64],
+        tau: &mut [f64],
+        grad: &mut [f64],
+    ) -> Option<Result<()>> {
+        fn run<const N: usize>(
+            k: &SlotineLiKernel<N>,
+            x: [&[f64]; 5],
+            params: &[f64],
+            sigma: &[f64],
+            tau: &mut [f64],
+            grad: &mut [f64],
+        ) -> Option<Result<()>> {
+            let tau: &mut [f64; N] = tau.try_into().ok()?;
+            Some(k.torque_and_gradient(
+                arr(x[0])?,
+                arr(x[1])?,
+                arr(x[2])?,
+                arr(x[3])?,
+                params,
+                arr(sigma)?,
+                tau,
+                grad,
+            ))
+        }
+        let x = [q, dq, dq_r, ddq_r, sigma];
+        match self {
+            ChainKernel::J1(k) => run(k, x, params, sigma, tau, grad),
+            ChainKernel::J2(k) => run(k, x, params, sigma, tau, grad),
+            ChainKernel::J3(k) => run(k, x, params, sigma, tau, grad),
+            ChainKernel::J4(k) => run(k, x, params, sigma, tau, grad),
+            ChainKernel::J5(k) => run(k, x, params, sigma, tau, grad),
+            ChainKernel::J6(k) => run(k, x, params, sigma, tau, grad),
+            ChainKernel::J7(k) => run(k, x, params, sigma, tau, grad),
+        }
+    }
+}

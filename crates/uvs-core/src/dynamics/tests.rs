@@ -1107,3 +1107,69 @@ fn slotine_li_kernel_errors_are_those_of_the_fused_pass() {
         .torque_and_gradient(&ok, &ok, &ok, &ok, &p[..39], &ok, &mut tau, &mut grad)
         .is_err());
 }
+
+/// [`ChainKernel`] (the run-time dof dispatch the point-feature laws use) equals the slice-based
+/// fused pass on Gen3 chains of 1 to 7 active joints and the oblique arm, and declines (writing
+/// nothing) a joint-space slice of another length.
+#[test]
+fn chain_kernel_equals_the_fused_pass_for_every_dof() {
+    let names = [
+        "joint_1", "joint_2", "joint_3", "joint_4", "joint_5", "joint_6", "joint_7",
+    ];
+    let mut rng = Rng(0x5eed_0f_c4a1_7e57);
+    let mut models = vec![oblique()];
+    for n in 1..=7 {
+        let locked: Vec<(&str, f64)> = names[n..].iter().map(|j| (*j, 0.3)).collect();
+        models.push(
+            Model::from_urdf_str(GEN3, "base_link", "target_link", Some(&names[..n]), &locked)
+                .unwrap(),
+        );
+    }
+    for model in models {
+        let n = model.dof();
+        let kernel = ChainKernel::new(&model).unwrap().unwrap();
+        let mut data = Data::new(&model);
+        for _ in 0..20 {
+            let (q, dq, dqr, ddqr, sig) = (
+                rng.vec(n, 3.0),
+                rng.vec(n, 2.0),
+                rng.vec(n, 2.0),
+                rng.vec(n, 4.0),
+                rng.vec(n, 1.0),
+            );
+            let p = rng.params(n);
+            let (mut tau, mut grad) = (vec![0.0; n], vec![0.0; 10 * n]);
+            kernel
+                .torque_and_gradient(&q, &dq, &dqr, &ddqr, &p, &sig, &mut tau, &mut grad)
+                .unwrap()
+                .unwrap();
+            let (mut tau_o, mut grad_o) = (vec![0.0; n], vec![0.0; 10 * n]);
+            slotine_li_and_transpose_mul(
+                &model,
+                &mut data,
+                &q,
+                &dq,
+                &dqr,
+                &ddqr,
+                Some(&p),
+                &sig,
+                &mut tau_o,
+                &mut grad_o,
+            )
+            .unwrap();
+            assert!(rel_err(&tau, &tau_o) <= 1e-12, "dof {n}: τ");
+            assert!(rel_err(&grad, &grad_o) <= 1e-12, "dof {n}: Yᵀσ");
+        }
+        let long = vec![0.0; n + 1];
+        let (mut tau, mut grad) = (vec![5.0; n], vec![5.0; 10 * n]);
+        let z = vec![0.0; n];
+        let p = model.parameters().to_vec();
+        assert!(kernel
+            .torque_and_gradient(&long, &z, &z, &z, &p, &z, &mut tau, &mut grad)
+            .is_none());
+        assert!(kernel
+            .torque_and_gradient(&z, &z, &z, &z, &p, &long, &mut tau, &mut grad)
+            .is_none());
+        assert!(tau.iter().chain(&grad).all(|x| *x == 5.0));
+    }
+}
