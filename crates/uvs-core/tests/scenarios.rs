@@ -224,8 +224,13 @@ fn builtin_metrics_match_the_pre_refactor_values() {
         // became the default; it keeps the joints inside their limits, so the plant's joint
         // limits do not touch it).
         // The printed law's 0.26737021979547637 px (max |τ| 17.069100697051482) was recorded on a
-        // plant without joint limits; with joint_6 stopped at its limit it ends at 14.8 px.
-        ("leite-translation/printed", None, 14.813948164100905, 39.0),
+        // plant without joint limits; with joint_6 stopped at its limit it ended at
+        // 14.813948164100905 px. That run (joint_6 on its limit, torques on the 39 N·m
+        // saturation) is chaotic in the rounding of the torque law: multiplying the old
+        // slice-based Slotine–Li torque by 1 + ε (one ulp) gave 36.30247634743915 px. The
+        // fixed-size kernel (`dynamics::SlotineLiKernel`, equal to the old pass to 4.5e-15
+        // relative) gives the value pinned here.
+        ("leite-translation/printed", None, 41.585656855726846, 39.0),
         // The robust law with the integral action R13 (integral_ratio = 1); 0.1762053236341818 px
         // before it. With the per-joint velocity bound R14 and the velocity damper R15
         // (velocity_ratio = 0.4, damper_gain = 1): 0.1064 px and max |τ| 31.9 N·m (was
