@@ -447,6 +447,9 @@ impl<const N: usize> SlotineLiKernel<N> {
 
 /// A [`SlotineLiKernel`] for a chain of 1 to 7 joints chosen at run time, on slices (the
 /// point-feature laws take any arm of 1–7 joints).
+// Built once per controller and never moved on the hot path: the variants stay inline (no
+// pointer to follow each period).
+#[allow(clippy::large_enum_variant)]
 #[derive(Clone, Debug)]
 pub enum ChainKernel {
     J1(SlotineLiKernel<1>),

@@ -1116,7 +1116,7 @@ fn chain_kernel_equals_the_fused_pass_for_every_dof() {
     let names = [
         "joint_1", "joint_2", "joint_3", "joint_4", "joint_5", "joint_6", "joint_7",
     ];
-    let mut rng = Rng(0x5eed_0f_c4a1_7e57);
+    let mut rng = Rng(0x5eed_0fc4_a17e_5701);
     let mut models = vec![oblique()];
     for n in 1..=7 {
         let locked: Vec<(&str, f64)> = names[n..].iter().map(|j| (*j, 0.3)).collect();
