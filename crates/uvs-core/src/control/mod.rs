@@ -57,6 +57,8 @@ pub struct LinkPoints {
     link: usize,
     points: [[f64; 3]; crate::wang_liu::K_MAX],
     k: usize,
+    /// The fixed-size Slotine–Li kernel of `kin` (arms of 1–7 joints).
+    kernel: Option<dynamics::ChainKernel>,
 }
 
 impl LinkPoints {
@@ -75,12 +77,14 @@ impl LinkPoints {
         let mut pts = [[0.0; 3]; crate::wang_liu::K_MAX];
         pts[..points.len()].copy_from_slice(points);
         let data = Data::new(&kin);
+        let kernel = dynamics::ChainKernel::new(&kin)?;
         Ok(LinkPoints {
             kin,
             data,
             link,
             points: pts,
             k: points.len(),
+            kernel,
         })
     }
 
@@ -127,8 +131,8 @@ impl LinkPoints {
     }
 
     /// The Slotine–Li products `τ = Y(q, q̇, q̇_r, q̈_r) π` and `Yᵀσ` on the kinematic model
-    /// (as [`ChainRegressor::torque_and_gradient`]), sharing this workspace's kinematics: after
-    /// [`LinkPoints::evaluate`] at the same q no kinematic pass is repeated.
+    /// (as [`ChainRegressor::torque_and_gradient`]), by the fixed-size
+    /// [`dynamics::SlotineLiKernel`] (Wang & Liu eqs. (10), (33)–(34): `F φ̂` and `Fᵀ s_q`).
     #[allow(clippy::too_many_arguments)]
     pub fn torque_and_gradient(
         &mut self,
@@ -141,6 +145,13 @@ impl LinkPoints {
         tau: &mut [f64],
         grad: &mut [f64],
     ) -> Result<()> {
+        // The fixed-size kernel (its own joint rotations from sin/cos: cheaper than reusing the
+        // workspace's); the slice-based pass for a slice of another length (its error).
+        if let Some(k) = &self.kernel {
+            if let Some(r) = k.torque_and_gradient(q, dq, dq_r, ddq_r, params, sigma, tau, grad) {
+                return r;
+            }
+        }
         dynamics::slotine_li_and_transpose_mul(
             &self.kin,
             &mut self.data,
@@ -291,8 +302,8 @@ pub fn saturate_slice(tau: &mut [f64], limits: &[f64]) -> bool {
 /// `τ_θ = S τ_q` and `Y_θᵀσ = Y_qᵀ(Sσ)`.
 pub struct ModelRegressor<const N: usize> {
     model: Model,
-    data: Data,
     sign: SVector<f64, N>,
+    kernel: dynamics::SlotineLiKernel<N>,
 }
 
 impl<const N: usize> ModelRegressor<N> {
@@ -305,8 +316,12 @@ impl<const N: usize> ModelRegressor<N> {
                 reason: "entries must be +1 or -1",
             });
         }
-        let data = Data::new(&model);
-        Ok(ModelRegressor { model, data, sign })
+        let kernel = dynamics::SlotineLiKernel::new(&model, &sign.data.0[0])?;
+        Ok(ModelRegressor {
+            model,
+            sign,
+            kernel,
+        })
     }
 
     /// The wrapped model.
@@ -336,29 +351,18 @@ impl<const N: usize> SlotineLiRegressor<N> for ModelRegressor<N> {
         tau: &mut SVector<f64, N>,
         grad: &mut [f64],
     ) -> Result<()> {
-        let s = &self.sign;
-        let (q, dq, dq_r, ddq_r) = (
-            q.component_mul(s),
-            dq.component_mul(s),
-            dq_r.component_mul(s),
-            ddq_r.component_mul(s),
-        );
-        let sig = sigma.component_mul(s);
-        // One kinematic and one forward pass for both products.
-        dynamics::slotine_li_and_transpose_mul(
-            &self.model,
-            &mut self.data,
-            q.as_slice(),
-            dq.as_slice(),
-            dq_r.as_slice(),
-            ddq_r.as_slice(),
-            Some(params),
-            sig.as_slice(),
-            tau.as_mut_slice(),
+        // One kinematic, one forward and one backward pass for both products, on stack
+        // arrays, with the sign map folded into the kernel's axes.
+        self.kernel.torque_and_gradient(
+            &q.data.0[0],
+            &dq.data.0[0],
+            &dq_r.data.0[0],
+            &ddq_r.data.0[0],
+            params,
+            &sigma.data.0[0],
+            &mut tau.data.0[0],
             grad,
-        )?;
-        tau.component_mul_assign(s);
-        Ok(())
+        )
     }
 }
 
