@@ -236,11 +236,13 @@ fn builtin_metrics_match_the_pre_refactor_values() {
         // (velocity_ratio = 0.4, damper_gain = 1): 0.1064 px and max |τ| 31.9 N·m (was
         // 0.10952853112838477 px at the 39 N·m saturation). With R8's minimum-jerk transition
         // (was an exponential): 0.1064110 px, max |τ| 31.868 N·m (was 0.1064040, 31.860).
+        // With the projective camera model R17 and R3's eps_rel = 0.005: 0.0225 px, max |τ|
+        // 27.4 N·m (largest relative area error over the last 20 %: 0.08 %, was 0.4 %).
         (
             "leite-translation",
             None,
-            0.1064110481379098,
-            31.86829799398617,
+            0.022534186545752805,
+            27.378572082963004,
         ),
     ] {
         let (mut s, urdf) = if name == "leite-translation/printed" {
