@@ -2,10 +2,11 @@
 controller's default envelope on the Rust plant, with the IBVS baseline given the same wrong
 camera (``ibvs-uncalibrated``) beside it. The full N = 300 figures are in docs/robustness.md.
 
-The issue's bar is 95 % success for both laws; it is not met yet (Leite–Lizarralde 91 %,
-Wang & Liu's robust law 78 %; docs/robustness.md). These tests pin what is achieved, so that
-a change that loses it fails: no run stops on an error, each law beats the baseline given the
-same wrong camera, and each law's success rate stays at its measured level."""
+The issue's bar is 95 % success for both laws; both meet it over N = 300 (Leite–Lizarralde
+98.7 % with the projective camera model R17, Wang & Liu 99.3 %; docs/robustness.md). These
+tests pin what is achieved, so that a change that loses it fails: no run stops on an error,
+each law beats the baseline given the same wrong camera, each law's success rate stays at the
+bar, and Leite's area (its third feature, which no success criterion looks at) is tracked."""
 
 from __future__ import annotations
 
@@ -55,9 +56,15 @@ def test_leite_succeeds_across_its_default_envelope(tmp_path):
     # velocity limits; 36/40 on rms and torques alone) with the 0.1-s vision timeout, 29/40 with
     # 0.25 s (215/300 over the full envelope), 30/40 with the integral action R13 (228/300),
     # 36/40 with the per-joint velocity bound R14 and the velocity damper R15 (272/300),
-    # docs/robustness.md; the issue's bar is 38/40
-    assert _rate(mine) >= 0.85, info
+    # 40/40 with the projective camera model R17 (296/300), docs/robustness.md; the issue's bar
+    # is 38/40
+    assert _rate(mine) >= 0.95, info
     assert _rate(mine) > _rate(base) + 0.3, info
+    # The area is tracked: median of the largest relative area error over the last 20 %,
+    # measured 0.9 % with R17 (N = 300); R3's former threshold, which damped the area loop at
+    # every step, left 9 %.
+    area = sorted(r["area_err_rel_last"] for r in mine)
+    assert area[len(area) // 2] < 0.03, info
 
 
 def test_wang_liu_robust_law_never_aborts_across_its_default_envelope(tmp_path):

@@ -380,3 +380,26 @@ fn wang_liu_circle_tracks_at_half_a_pixel_of_noise() {
     eprintln!("wang-liu-circle, 0.5 px: {m:?}");
     assert!(m.success && m.rms_px_last < 1.0, "{m:?}");
 }
+
+/// `camera_model = "table1"` with R3's former threshold is the robust law as it was before R17
+/// (the restricted camera and Table 1's adaptation laws): it reproduces that law's pin.
+#[test]
+fn table1_camera_model_reproduces_the_law_before_r17() {
+    let (s, urdf) = load("leite-translation");
+    let text = s
+        .to_toml()
+        .unwrap()
+        .replace("camera_model = \"projective\"", "camera_model = \"table1\"")
+        .replace("pinv_eps_rel = 0.005", "pinv_eps_rel = 0.05");
+    let mut s = Scenario::from_toml(&text).unwrap();
+    s.safety.joint_limit_shield = false;
+    s.safety.frame_gate = false;
+    s.safety.joint_gate = false;
+    let m = run(&s, &urdf, None).unwrap().metrics;
+    assert!(
+        (m.rms_px_last - 0.1064110481379098).abs() < 1e-6,
+        "rms {}",
+        m.rms_px_last
+    );
+    assert!((m.max_abs_torque - 31.86829799398617).abs() < 1e-6);
+}

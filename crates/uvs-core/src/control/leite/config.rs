@@ -595,10 +595,16 @@ mod tests {
             ("law", "robust"),
             ("optical_axis", "+z"),
             ("optical_axis", "-z"),
+            ("camera_model", "table1"),
+            ("camera_model", "projective"),
         ] {
             assert!(with(k, v).is_ok(), "{k} = {v} refused");
         }
-        for (k, v) in [("law", "implementable"), ("optical_axis", "z")] {
+        for (k, v) in [
+            ("law", "implementable"),
+            ("optical_axis", "z"),
+            ("camera_model", "pinhole"),
+        ] {
             assert!(
                 matches!(with(k, v), Err(UvsError::Model(_))),
                 "{k} = {v} accepted"

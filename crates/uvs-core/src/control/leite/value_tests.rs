@@ -465,6 +465,26 @@ fn leite_gains_validate_rejects_each_rule() {
         |g, v| g.robust.ref_blend_speed = v,
         &neg,
     );
+    check(
+        "robust.filter.memory_s",
+        |g, v| g.robust.filter.memory_s = v,
+        &nonpos,
+    );
+    check(
+        "robust.filter.prior_frames",
+        |g, v| g.robust.filter.prior_frames = v,
+        &nonpos,
+    );
+    check(
+        "robust.filter.tilt_prior_frames",
+        |g, v| g.robust.filter.tilt_prior_frames = v,
+        &nonpos,
+    );
+    check(
+        "robust.filter.offset_prior_ratio",
+        |g, v| g.robust.filter.offset_prior_ratio = v,
+        &[0.0, -0.1, 1.5, f64::NAN, f64::INFINITY],
+    );
     check("robust.limit_gain", |g, v| g.robust.limit_gain = v, &neg);
     check(
         "robust.limit_margin",
