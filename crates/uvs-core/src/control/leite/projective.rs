@@ -139,21 +139,8 @@ pub fn leite_part(th: &ProjParams, axis: OpticalAxis) -> (Vector6<f64>, Vector3<
 
 /// R17: Table 1's `J⊥ = [N_x; N_y] ∂φ/∂θ` and `J_z = wᵀ ∂φ/∂θ` of the projective model.
 pub fn projective_jacobians(th: &ProjParams, t: &Trig) -> (Matrix2x4<f64>, RowVector4<f64>) {
-    let d = regressor_phi_jacobian(t);
-    let j = th.transpose() * d;
-    (
-        Matrix2x4::new(
-            j[(0, 0)],
-            j[(0, 1)],
-            j[(0, 2)],
-            j[(0, 3)],
-            j[(1, 0)],
-            j[(1, 1)],
-            j[(1, 2)],
-            j[(1, 3)],
-        ),
-        RowVector4::new(j[(2, 0)], j[(2, 1)], j[(2, 2)], j[(2, 3)]),
-    )
+    let j = th.transpose() * regressor_phi_jacobian(t);
+    (j.fixed_rows::<2>(0).into_owned(), j.row(2).into_owned())
 }
 
 /// R17: the measured outputs `y = [(p_x − o_cx)w, (p_y − o_cy)w, w]`, `w = a_v^{-1/2}` of a
@@ -324,28 +311,17 @@ mod tests {
     use crate::leite::{j_perp_trig, j_z_trig};
     use nalgebra::{Vector2, Vector4};
 
-    struct Lcg(u64);
-    impl Lcg {
-        fn next(&mut self) -> f64 {
-            self.0 = self
-                .0
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            ((self.0 >> 11) as f64) / ((1u64 << 53) as f64)
-        }
-        fn range(&mut self, lo: f64, hi: f64) -> f64 {
-            lo + (hi - lo) * self.next()
-        }
-        fn theta(&mut self) -> Vector4<f64> {
-            Vector4::from_fn(|_, _| self.range(-2.5, 2.5))
-        }
+    use crate::control::leite::robust::tests::Lcg;
+
+    fn random_theta(rng: &mut Lcg) -> Vector4<f64> {
+        Vector4::from_fn(|_, _| rng.range(-2.5, 2.5))
     }
 
     #[test]
     fn regressor_jacobian_equals_finite_differences() {
         let mut rng = Lcg(3);
         for _ in 0..50 {
-            let th = rng.theta();
+            let th = random_theta(&mut rng);
             let d = regressor_phi_jacobian(&Trig::new(&th));
             for c in 0..4 {
                 let h = 1e-6;
@@ -367,7 +343,7 @@ mod tests {
         let mut rng = Lcg(5);
         for axis in [OpticalAxis::PlusZ, OpticalAxis::MinusZ] {
             for _ in 0..50 {
-                let th = rng.theta();
+                let th = random_theta(&mut rng);
                 let t = Trig::new(&th);
                 let a = Vector6::from_fn(|_, _| rng.range(-500.0, 500.0));
                 let z = Vector3::from_fn(|_, _| rng.range(-1.0, 1.0));
@@ -394,8 +370,12 @@ mod tests {
         let o_c = Vector2::new(320.0, 240.0);
         for _ in 0..30 {
             let mut p = ProjParams::from_fn(|_, _| rng.range(-0.05, 0.05));
-            p[(N_PHI - 1, 2)] = 0.1; // w ≈ 0.1 (a_v ≈ 100 px²)
-            let th = rng.theta();
+            // w = a_v^{-1/2} > 0 (eq. (1) takes a_v^{1/2} = 1/w): w ∈ [0.055, 0.145], a_v ≈ 100 px².
+            for j in 0..N_PHI - 1 {
+                p[(j, 2)] *= 0.1;
+            }
+            p[(N_PHI - 1, 2)] = 0.1;
+            let th = random_theta(&mut rng);
             let feat = |q: &Vector4<f64>| {
                 let y = p.transpose() * regressor_phi(&Trig::new(q));
                 Vector3::new(
@@ -447,7 +427,7 @@ mod tests {
             let noisy = case % 2 == 0;
             let mut t = 0.0;
             for k in 0..15 {
-                let phi = regressor_phi(&Trig::new(&rng.theta()));
+                let phi = regressor_phi(&Trig::new(&random_theta(&mut rng)));
                 let n = if noisy {
                     Vector3::from_fn(|_, _| rng.range(-0.01, 0.01))
                 } else {

@@ -939,6 +939,7 @@ impl<R: SlotineLiRegressor<4>> LeiteController<R> {
         let rg = &g.robust;
         let st = &mut self.state;
         let rs = &mut self.robust;
+        let table1 = rg.camera_model == CameraModel::Table1;
         rs.push(t, theta);
         let trig = Trig::new(theta);
 
@@ -983,7 +984,6 @@ impl<R: SlotineLiRegressor<4>> LeiteController<R> {
                     st.p_v = p_meas;
                     st.sample_time = ts;
                     rs.theta_c = theta_c;
-                    let table1 = rg.camera_model == CameraModel::Table1;
                     if table1 && rg.scale_id_s > 0.0 && !rs.id_done && st.initialized {
                         if !rs.id_started {
                             rs.id_started = true;
@@ -1163,7 +1163,6 @@ impl<R: SlotineLiRegressor<4>> LeiteController<R> {
                     d_p_hat = super::observer_rate(
                         &jpu, jzu, &p_v, &self.o_c, &st.e_xy, &st.e_o, &g.k_o, &g.k_xy,
                     );
-                    let table1 = rg.camera_model == CameraModel::Table1;
                     // R17: the camera is fitted at the frames (above), not by Table 1's laws.
                     adapt = !table1
                         || !in_dead_zone(&st.e_xy, &st.e_o, st.e_a, rs.w_a, rg.dead_zone_px);
@@ -1240,9 +1239,7 @@ impl<R: SlotineLiRegressor<4>> LeiteController<R> {
         }
         let ap = st.a_perp + d_a_perp * dt;
         let az = st.a_z + d_a_z * dt;
-        if rg.camera_model == CameraModel::Table1
-            && ap.iter().chain(az.iter()).all(|v| v.is_finite())
-        {
+        if table1 && ap.iter().chain(az.iter()).all(|v| v.is_finite()) {
             let (pp, pz) = rs.set.project(&ap, &az);
             if pp != ap || pz != az {
                 rs.events.projection_steps += 1;
@@ -1278,21 +1275,22 @@ impl<R: SlotineLiRegressor<4>> LeiteController<R> {
 }
 
 #[cfg(test)]
-mod tests {
+pub(super) mod tests {
     use super::*;
     use crate::leite::{y_bar_perp_from, y_bar_z_from};
     use nalgebra::{Matrix2x6, Matrix3x6, RowVector3};
 
-    /// A small deterministic generator (xorshift) for the randomised identities.
-    struct Lcg(u64);
+    /// A small deterministic generator (xorshift) for the randomised identities (also used by
+    /// the tests of `super::projective`).
+    pub(in crate::control::leite) struct Lcg(pub(in crate::control::leite) u64);
     impl Lcg {
-        fn next(&mut self) -> f64 {
+        pub(in crate::control::leite) fn next(&mut self) -> f64 {
             self.0 ^= self.0 << 13;
             self.0 ^= self.0 >> 7;
             self.0 ^= self.0 << 17;
             (self.0 >> 11) as f64 / (1u64 << 53) as f64
         }
-        fn range(&mut self, lo: f64, hi: f64) -> f64 {
+        pub(in crate::control::leite) fn range(&mut self, lo: f64, hi: f64) -> f64 {
             lo + (hi - lo) * self.next()
         }
     }
