@@ -1,7 +1,7 @@
 """Real-time factor of the PyBullet lab by camera mode (docs/benchmarks.md, "issue 13").
 
     python benchmarks/bench_lab.py [--scenario leite-translation] [--duration 10] [--repeat 3]
-                                   [--modes full,window,window+detect]
+                                   [--modes full,window+detect,marker]
 
 Runs the scenario (rendered camera, ArUco detection, no recording) ``repeat`` times in each mode,
 interleaved, and prints per run the loop's real-time factor (sim s / wall s), the render and
@@ -12,7 +12,9 @@ average. Modes:
   with the RGBA→RGB copy done by OpenCV);
 * ``window``: only the image window the scene's visual shapes can reach is rendered
   (`uvs.sim.PinholeCamera.window`), the marker searched in the whole image;
-* ``window+detect``: the default, the marker is also searched in that window only;
+* ``window+detect``: the marker is also searched in that window only (``--scene-window``);
+* ``marker``: the default, only the marker window is rendered and searched (the marker and a
+  band of the scene around it, `uvs.sim.camera.render_world`'s ``focus``);
 * ``process``: as the default, rendering and detection in a worker process.
 """
 
@@ -27,8 +29,9 @@ from uvs.lab import run_pybullet
 
 MODES = {
     "full": {"render_window": False, "detect_window": False},
-    "window": {"render_window": True, "detect_window": False},
-    "window+detect": {},
+    "window": {"render_window": True, "detect_window": False, "marker_window": False},
+    "window+detect": {"marker_window": False},
+    "marker": {},  # the default: the marker window while nothing records the images
     "process": {"worker": "process"},
 }
 
@@ -53,7 +56,7 @@ def main() -> None:
     ap.add_argument("--scenario", default="leite-translation")
     ap.add_argument("--duration", type=float, default=10.0)
     ap.add_argument("--repeat", type=int, default=3)
-    ap.add_argument("--modes", default="full,window,window+detect")
+    ap.add_argument("--modes", default="full,window+detect,marker")
     args = ap.parse_args()
     modes = args.modes.split(",")
     unknown = [m for m in modes if m not in MODES]

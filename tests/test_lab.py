@@ -201,7 +201,7 @@ def test_window_frames_match_whole_image_frames_along_a_run(monkeypatch):
     seen = []
     render_world = camera_mod.render_world
 
-    def both(camera, world, *, window=True):
+    def both(camera, world, *, window=True, focus=None):  # focus: the marker-window test's
         full, _ = render_world(camera, world, window=False)
         part, win = render_world(camera, world, window=True)
         diff = np.abs(part.astype(int) - full.astype(int)).max(axis=2)
@@ -234,6 +234,77 @@ def test_window_frames_match_whole_image_frames_along_a_run(monkeypatch):
     edge, exact, d_render, d_detect = (np.array(v) for v in zip(*seen, strict=True))
     assert edge.max() <= 4 and exact.mean() > 0.5
     assert d_render.max() < 0.05 and d_detect.max() < 0.05
+
+
+def test_marker_window_frames_match_scene_window_frames_along_a_run(monkeypatch):
+    """The marker window (`render_world`'s ``focus``, the default while nothing records the
+    images) at every capture of closed-loop runs with a 0.3-s occlusion by the lab's cube: it
+    is no larger than the scene window, holds the marker with its margin, is rendered as the
+    scene window is there (up to the renderer's rounding), the marker is found in one exactly
+    when it is found in the other, and the corners agree within 0.05 px."""
+    import uvs.sim.camera as camera_mod
+    from uvs.sim.camera import FOCUS_MARGIN_PX
+    from uvs.sim.vision import MarkerDetector
+
+    det = MarkerDetector()
+    seen = []
+    render_world = camera_mod.render_world
+
+    def both(camera, world, *, window=True, focus=None):
+        assert focus is not None  # the default lab path passes the marker
+        scene, swin = render_world(camera, world, window=True)
+        part, win = render_world(camera, world, window=True, focus=focus)
+        assert swin is not None and win is not None
+        x0, y0, x1, y1 = win
+        sx0, sy0, sx1, sy1 = swin
+        # chosen only when smaller; where it leaves the scene window both are background
+        assert (x1 - x0) * (y1 - y0) <= (sx1 - sx0) * (sy1 - sy0)
+        assert (x1 - x0) * camera.height == (y1 - y0) * camera.width  # the image's shape
+        uv = camera.project(focus.corners_world(world))
+        lo, hi = uv.min(axis=0), uv.max(axis=0)
+        W, H = camera.width, camera.height
+        assert lo[0] - FOCUS_MARGIN_PX >= x0 or x0 == 0
+        assert lo[1] - FOCUS_MARGIN_PX >= y0 or y0 == 0
+        assert hi[0] + FOCUS_MARGIN_PX < x1 or x1 == W
+        assert hi[1] + FOCUS_MARGIN_PX < y1 or y1 == H
+        diff = np.abs(part.astype(int) - scene.astype(int)).max(axis=2)[y0:y1, x0:x1]
+        a, b = det.detect(scene, roi=swin), det.detect(part, roi=win)
+        assert (a is None) == (b is None)
+        seen.append(
+            (
+                (x1 - x0) * (y1 - y0) / ((sx1 - sx0) * (sy1 - sy0)),
+                int(np.count_nonzero(diff > 1)),
+                a is None,
+                0.0 if a is None else float(np.abs(a.corners - b.corners).max()),
+            )
+        )
+        return part, win
+
+    monkeypatch.setattr(camera_mod, "render_world", both)
+    for name in ("leite-translation", "wang-liu-circle"):
+        sc = uvs.scenarios.load(name)
+        run = LabRun(sc, duration=1.5, occlude=[(0.5, 0.8)])
+        try:
+            m = run.run(progress=False)
+        finally:
+            run.close()
+        assert m["frames"] > 0
+    ratio, edge, lost, d = (np.array(v) for v in zip(*seen, strict=True))
+    assert lost.any() and not lost.all()  # the occlusion hid the marker in some frames
+    assert edge.max() <= 4
+    assert d.max() < 0.05
+    assert np.median(ratio) < 0.8  # it is smaller than the scene window
+
+
+def test_camera_stream_refuses_a_focus_without_corners():
+    from uvs.sim import CameraStream
+
+    run = LabRun(uvs.scenarios.load("leite-translation"), duration=0.01)
+    try:
+        with pytest.raises(ValueError, match="focus"):
+            CameraStream(run.spec, run.world, focus=object())
+    finally:
+        run.close()
 
 
 def test_leite_translation_tracks_through_the_rendered_camera(leite_run):

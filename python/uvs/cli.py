@@ -5,7 +5,7 @@ uvs scenarios                       list the built-in scenarios
 uvs config show NAME|--config FILE  print a scenario's full TOML (defaults included)
 uvs run NAME|--config FILE [--plant pybullet|rust] [--duration S] [--set section.key=value ...]
         [--metrics PATH.json] [--logs PATH.parquet] [--json] [--quiet]
-        [--full-frame] [--render-worker none|process]
+        [--full-frame] [--scene-window] [--render-worker none|process]
         [--save PATH.rrd | --viewer spawn | --serve [--grpc-port N] [--web-port N]]
 uvs demo [--duration S] [--save PATH.rrd] ...     (the same options as run, PyBullet plant)
 uvs plot RUN.parquet --out DIR      the figures of a run (PNG)
@@ -264,6 +264,7 @@ def _run(sc: dict, args, *, plant: str) -> dict:
                 web_port=args.web_port,
                 render_window=not args.full_frame,
                 detect_window=not args.full_frame,
+                marker_window=not args.scene_window,
                 worker=args.render_worker,
             )
         interrupted = bool(metrics.get("interrupted"))
@@ -304,8 +305,12 @@ def _check_run_args(args, plant: str) -> None:
         for opt, val in (("--grpc-port", args.grpc_port), ("--web-port", args.web_port)):
             if val is not None:
                 raise ValueError(f"{opt}: only with --serve")
-        if args.full_frame or args.render_worker != "none":
-            opt = "--full-frame" if args.full_frame else "--render-worker"
+        if args.full_frame or args.scene_window or args.render_worker != "none":
+            opt = (
+                "--full-frame"
+                if args.full_frame
+                else ("--scene-window" if args.scene_window else "--render-worker")
+            )
             raise ValueError(f"{opt}: only for the PyBullet plant's camera (--plant pybullet)")
     elif (args.grpc_port is not None or args.web_port is not None) and not args.serve:
         raise ValueError("--grpc-port/--web-port: only with --serve")
@@ -552,6 +557,12 @@ def build_parser() -> argparse.ArgumentParser:
             action="store_true",
             help="PyBullet: render and search the whole image every frame (slower; by default "
             "only the window the scene can reach)",
+        )
+        q.add_argument(
+            "--scene-window",
+            action="store_true",
+            help="PyBullet: while nothing records the images, render the window the whole scene "
+            "can reach (by default only the marker and a band of the scene around it)",
         )
         q.add_argument(
             "--render-worker",

@@ -179,7 +179,9 @@ class LabRun:
     cover the steps run (``interrupted`` True, ``steps`` the steps done).
 
     ``worker``, ``render_window`` and ``detect_window`` are `uvs.sim.CameraStream`'s ``worker``,
-    ``window`` and ``detect_window`` (rendering and detection only where the scene can be).
+    ``window`` and ``detect_window`` (rendering and detection only where the scene can be);
+    ``marker_window`` passes the marker as its ``focus`` (render only around the marker while
+    no dashboard records the images).
     """
 
     def __init__(
@@ -194,6 +196,7 @@ class LabRun:
         vision: str = "render",
         render_window: bool = True,
         detect_window: bool = True,
+        marker_window: bool = True,
     ) -> None:
         import uvs
         from uvs.robots import lab_urdf
@@ -286,6 +289,7 @@ class LabRun:
                     seed=self.seed,
                     window=render_window,
                     detect_window=detect_window,
+                    focus=self.marker if marker_window else None,
                 )
             else:
                 self.cam = IdealCameraStream(self.spec, self.world, self.marker, seed=self.seed)
@@ -773,6 +777,7 @@ def run_pybullet(
     render_window: bool = True,
     detect_window: bool = True,
     worker: str = "none",
+    marker_window: bool = True,
 ) -> dict[str, Any] | tuple[dict[str, np.ndarray], dict[str, Any]]:
     """Run ``scenario`` (a dict from ``uvs.scenarios.load``, or a built-in name / TOML path) in
     closed loop in the PyBullet lab.
@@ -821,6 +826,12 @@ def run_pybullet(
         the whole-image frames up to the renderer's rounding (one grey level, a few edge
         pixels; corners within 0.05 px, the window search adds at most 0.001 px) at about a
         third of the render time at 640×480. ``False``: the whole image, as before issue 13.
+    marker_window:
+        While no dashboard records the images (``save``, ``viewer`` and ``serve`` unset), render
+        only the marker and a band of the scene around it (`uvs.sim.camera.render_world`'s
+        ``focus``): the detector reads the same pixels, the detections are those of the scene
+        window (tests/test_lab.py), the rest of each frame is background. ``False``: the scene
+        window. Ignored when ``render_window`` is false.
     worker:
         ``"none"`` (default): render and detect in the loop's process; ``"process"``: in a
         worker process while physics and control run (`uvs.sim.CameraStream`; the same frames,
@@ -854,6 +865,7 @@ def run_pybullet(
         render_window=render_window,
         detect_window=detect_window,
         worker=worker,
+        marker_window=marker_window,
     )
     dash = None
     try:

@@ -51,6 +51,12 @@ __all__ = [
 #: rendered (`PinholeCamera.window`): the boxes already contain the shapes, the margin covers the
 #: renderer's single-precision arithmetic.
 WINDOW_MARGIN_PX = 2
+#: The marker window (`focus_points`): the marker's corners scaled about its centre by this
+#: factor (1.2 is the plate's white border; 1.5 keeps a band of the scene around the plate)...
+FOCUS_SCALE = 1.5
+#: ... and grown by this many pixels: more than the reach of anything ArUco reads around a
+#: candidate (its largest adaptive-threshold window is 23 px, i.e. 11 px either side).
+FOCUS_MARGIN_PX = 16
 
 #: Pixel-centre offset (o_u, o_v) of each renderer, measured by tests/test_camera.py.
 PIXEL_OFFSET: dict[str, tuple[float, float]] = {
@@ -477,6 +483,7 @@ class _Mirror:
         det_args: dict,
         window: bool,
         detect_window: bool,
+        focus=None,
     ):
         from uvs.sim.vision import MarkerDetector
         from uvs.sim.world import World
@@ -487,32 +494,61 @@ class _Mirror:
         self.detector = MarkerDetector(**det_args)
         self.window = window
         self.detect_window = detect_window
+        self.focus = focus
 
     def job(self, state, scene, keep_rgb: bool):
         """(rgb or None, detection) of the instant ``state`` (`World.render_state`)."""
-        rgb, win, det = self.render_detect(state, scene)
+        rgb, win, det = self.render_detect(state, scene, keep_rgb)
         return (rgb if keep_rgb else None), det
 
-    def render_detect(self, state, scene):
+    def render_detect(self, state, scene, keep_rgb: bool = True):
         w = self.world
         for b in scene[len(w.scene) :]:
             w._add(type(b)(b.kind, b.size, b.rgba, b.position, b.orientation))
         w.apply_render_state(state)
-        rgb, win = render_world(self.camera, w, window=self.window)
+        focus = None if keep_rgb else self.focus
+        rgb, win = render_world(self.camera, w, window=self.window, focus=focus)
         det = self.detector.detect(rgb, roi=win if self.detect_window else None)
         return rgb, win, det
 
 
-def render_world(camera: PinholeCamera, world, *, window: bool = True):
+def focus_points(focus, world) -> np.ndarray:
+    """World points whose image bounds the marker window of ``focus`` (an object with
+    ``corners_world(world)``, e.g. `uvs.sim.AttachedMarker`): the marker's corners scaled
+    about their centre by `FOCUS_SCALE` (the plate and a band of the scene around it)."""
+    c = np.asarray(focus.corners_world(world), dtype=np.float64).reshape(-1, 3)
+    centre = c.mean(axis=0)
+    return centre + FOCUS_SCALE * (c - centre)
+
+
+def render_world(camera: PinholeCamera, world, *, window: bool = True, focus=None):
     """``camera.render`` of ``world``'s client: ``(rgb, win)``. With ``window`` (tiny renderer)
     only the rectangle ``win`` that the world's visual shapes can reach is rendered
     (`PinholeCamera.window`, `World.visual_hull_points`); ``win`` is None when the whole image
-    was rendered."""
+    was rendered.
+
+    With ``focus`` (the marker, an object with ``corners_world(world)``) as well, only the
+    marker window is rendered when it is the smaller: the rectangle around the marker and a
+    band of the scene about it (`focus_points`, grown by `FOCUS_MARGIN_PX`). Every
+    pixel in it is the pixel of the scene-window render (the same projection and the same
+    geometry, clipped to a smaller viewport), and it holds everything the marker detector reads
+    to find and refine this marker; the rest is background. For frames whose only consumer is
+    the detector (nothing records the image): tests/test_lab.py checks the detections against
+    the scene window's along closed-loop runs.
+    """
     win = None
     if window and camera.renderer == "tiny":
         pts = world.visual_hull_points()
         win = None if pts is None else camera.window(pts)
+        if focus is not None and win != (0, 0, 0, 0):
+            near = camera.window(focus_points(focus, world), margin=FOCUS_MARGIN_PX)
+            if near is not None and (win is None or _area(near) < _area(win)):
+                win = near
     return camera.render(world.client, window=win), win
+
+
+def _area(win) -> int:
+    return (win[2] - win[0]) * (win[3] - win[1])
 
 
 def _worker_main(conn, mirror_args) -> None:
@@ -534,7 +570,7 @@ def _worker_main(conn, mirror_args) -> None:
                 break
             state, scene, keep_rgb = msg
             try:
-                rgb, win, det = mirror.render_detect(state, scene)
+                rgb, win, det = mirror.render_detect(state, scene, keep_rgb)
                 pixels = None
                 if keep_rgb:
                     x0, y0, x1, y1 = win if win is not None else (0, 0, rgb.shape[1], rgb.shape[0])
@@ -663,6 +699,11 @@ class CameraStream:
       can reach (`PinholeCamera.window`, from `World.visual_hull_points`) and fill the rest with
       the renderer's white background: the same image up to the rounding of a few edge pixels
       (tests/test_camera.py), at a fraction of the cost. ``False``: always the whole image.
+    focus:
+      the marker (`uvs.sim.AttachedMarker`, anything with ``corners_world(world)``): while
+      ``keep_rgb`` is false (nothing records the images) render only the marker window, the
+      marker and a band of the scene around it (`render_world`); the frames' detections are
+      those of the scene window (tests/test_lab.py). ``None``: the scene window.
     detect_window:
       detect the marker in that window only (`MarkerDetector.detect`'s ``roi``): the same
       markers, corners within the sub-pixel refinement's accuracy (0.001 px) of a whole-image
@@ -684,6 +725,7 @@ class CameraStream:
         min_area_px: float = 36.0,
         window: bool = True,
         detect_window: bool = True,
+        focus=None,
     ) -> None:
         from uvs.sim.vision import MarkerDetector
 
@@ -697,6 +739,9 @@ class CameraStream:
         self.keep_rgb = bool(keep_rgb)
         self.window = bool(window)
         self.detect_window = bool(detect_window)
+        if focus is not None and not callable(getattr(focus, "corners_world", None)):
+            raise ValueError("focus must have a corners_world(world) method (an AttachedMarker)")
+        self.focus = focus
         self.period = 1.0 / spec.rate_hz
         self._det_args = {
             "marker_id": marker_id,
@@ -731,6 +776,7 @@ class CameraStream:
                 self._det_args,
                 self.window,
                 self.detect_window,
+                focus,
             )
             if worker == "thread":
                 self._mirror = _Mirror(*args)
@@ -760,7 +806,8 @@ class CameraStream:
         if self.hidden:  # the marker is not seen: no detection (nothing rendered)
             fut = _Immediate((None, None))
         elif self.worker == "none":
-            rgb, win = render_world(self.camera, self.world, window=self.window)
+            focus = None if self.keep_rgb else self.focus
+            rgb, win = render_world(self.camera, self.world, window=self.window, focus=focus)
             det = self.detector.detect(rgb, roi=win if self.detect_window else None)
             fut = _Immediate(((rgb if self.keep_rgb else None), det))
         elif self.worker == "thread":

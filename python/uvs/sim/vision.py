@@ -18,9 +18,13 @@ __all__ = ["Detection", "MarkerDetector", "polygon_area", "diagonal_intersection
 
 def polygon_area(corners) -> float:
     """Area (px²) of the polygon with vertices ``corners`` (N, 2), by the shoelace formula."""
-    c = np.asarray(corners, dtype=np.float64)
-    x, y = c[:, 0], c[:, 1]
-    return float(0.5 * abs(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))))
+    c = np.asarray(corners, dtype=np.float64).reshape(-1, 2).tolist()
+    n = len(c)
+    twice = 0.0
+    for i in range(n):  # plain floats: a frame's four corners, no array temporaries
+        (x0, y0), (x1, y1) = c[i], c[(i + 1) % n]
+        twice += x0 * y1 - x1 * y0
+    return 0.5 * abs(twice)
 
 
 def diagonal_intersection(corners) -> np.ndarray:
@@ -30,14 +34,16 @@ def diagonal_intersection(corners) -> np.ndarray:
     the square marker (the mean of the corners is not, under perspective). Falls back to the mean
     for a degenerate quadrilateral.
     """
-    c = np.asarray(corners, dtype=np.float64)
-    d1, d2 = c[2] - c[0], c[3] - c[1]
-    A = np.array([[d1[0], -d2[0]], [d1[1], -d2[1]]])
-    det = np.linalg.det(A)
+    c = np.asarray(corners, dtype=np.float64).reshape(4, 2)
+    (ax, ay), (bx, by), (cx, cy), (dx, dy) = c.tolist()
+    # c0 + s (c2 - c0) = c1 + t (c3 - c1): the 2×2 system by Cramer's rule
+    d1x, d1y, d2x, d2y = cx - ax, cy - ay, dx - bx, dy - by
+    det = -d1x * d2y + d2x * d1y
     if abs(det) < 1e-12:
         return c.mean(axis=0)
-    s, _ = np.linalg.solve(A, c[1] - c[0])
-    return c[0] + s * d1
+    rx, ry = bx - ax, by - ay
+    s = (-rx * d2y + d2x * ry) / det
+    return np.array([ax + s * d1x, ay + s * d1y])
 
 
 @dataclass(frozen=True)
