@@ -256,6 +256,9 @@ def test_bad_input_raises_value_error(tmp_path):
         (lambda: robot.point_jacobian(z, "target_link", [0, 0]), "point"),
         (lambda: robot.slotine_li(z, z, z, z, np.ones(69)), "params"),
         (lambda: robot.regressor(z, z, z, "abc"), "ddq_r"),
+        (lambda: robot.regressor(z, z, [np.nan] * 7, z), "dq_r"),
+        (lambda: robot.regressor(z, np.zeros(6), z, z), "dq"),
+        (lambda: robot.regressor(z, [np.inf] * 7, [np.inf] * 7, z), "dq"),
         (lambda: robot.forward_dynamics(z, z, [np.inf] * 7), "tau"),
         (lambda: robot.with_parameters(np.ones(3)), "params"),
         (lambda: uvs.Robot.from_urdf(path, tip_link="nope_link"), "nope_link"),
@@ -336,3 +339,16 @@ def test_out_arrays_receive_the_result_and_bad_ones_are_refused():
     # a non-contiguous view takes the general path and gives the same result
     qq = np.repeat(q, 2)[::2]
     np.testing.assert_array_equal(r.gravity(qq), r.gravity(q))
+
+
+def test_regressor_with_dq_passed_twice_equals_two_copies():
+    """`regressor(q, dq, dq, ddq)` converts the shared array once (issue 13): the same Y as
+    with a copy, and Y(q, q̇, q̇_r, q̈_r) still tells q̇ from q̇_r when they differ."""
+    robot = gen3()
+    rng = np.random.default_rng(3)
+    q, dq, dq_r, ddq = (rng.uniform(-1, 1, 7) for _ in range(4))
+    same = robot.regressor(q, dq, dq, ddq)
+    np.testing.assert_array_equal(same, robot.regressor(q, dq, dq.copy(), ddq))
+    mixed = robot.regressor(q, dq, dq_r, ddq)
+    assert np.abs(mixed - same).max() > 1e-3
+    np.testing.assert_array_equal(mixed, robot.regressor(q, dq.copy(), dq_r.copy(), ddq))

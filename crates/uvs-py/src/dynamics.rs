@@ -334,24 +334,33 @@ impl RobotModel {
         Ok(PyArray1::from_slice(py, t))
     }
 
+    /// `Y(q, q̇, q̇_r, q̈_r)`; `regressor(q, dq, dq, ddq)` (the same object for `dq` and `dq_r`,
+    /// the regressor of inverse dynamics) converts it once.
     #[pyo3(signature = (q, dq, dq_r, ddq_r, out=None))]
     fn regressor<'py>(
         &mut self,
         py: Python<'py>,
         #[pyo3(from_py_with = arg::q)] q: FloatVec,
-        #[pyo3(from_py_with = arg::dq)] dq: FloatVec,
-        #[pyo3(from_py_with = arg::dq_r)] dq_r: FloatVec,
+        dq: &Bound<'py, PyAny>,
+        dq_r: &Bound<'py, PyAny>,
         #[pyo3(from_py_with = arg::ddq_r)] ddq_r: FloatVec,
         out: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let dq_v: FloatVec = arg::dq(dq)?;
+        let dq_r_v: Option<FloatVec> = if dq_r.is(dq) {
+            None
+        } else {
+            Some(arg::dq_r(dq_r)?)
+        };
+        let dq_r_s = dq_r_v.as_ref().map_or(dq_v.as_slice(), FloatVec::as_slice);
         let n = self.model.dof();
         let y = &mut self.res[..n * 10 * n];
         dynamics::regressor(
             &self.model,
             &mut self.data,
             q.as_slice(),
-            dq.as_slice(),
-            dq_r.as_slice(),
+            dq_v.as_slice(),
+            dq_r_s,
             ddq_r.as_slice(),
             y,
         )
