@@ -145,10 +145,17 @@ impl LinkPoints {
         tau: &mut [f64],
         grad: &mut [f64],
     ) -> Result<()> {
-        // The fixed-size kernel (its own joint rotations from sin/cos: cheaper than reusing the
-        // workspace's); the slice-based pass for a slice of another length (its error).
+        // The fixed-size kernel, on the joint rotations of the workspace when it holds the
+        // kinematics at this q (`evaluate` computed them for the point Jacobians), else on its
+        // own from sin/cos; the slice-based pass for a slice of another length (its error).
         if let Some(k) = &self.kernel {
-            if let Some(r) = k.torque_and_gradient(q, dq, dq_r, ddq_r, params, sigma, tau, grad) {
+            let r = match dynamics::cached_joint_transforms(&self.kin, &self.data, q) {
+                Some(rot) => k.torque_and_gradient_with_rotations(
+                    rot, q, dq, dq_r, ddq_r, params, sigma, tau, grad,
+                ),
+                None => k.torque_and_gradient(q, dq, dq_r, ddq_r, params, sigma, tau, grad),
+            };
+            if let Some(r) = r {
                 return r;
             }
         }

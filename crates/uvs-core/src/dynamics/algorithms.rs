@@ -116,6 +116,24 @@ fn kinematics(model: &Model, data: &mut Data, q: &[f64]) {
     }
 }
 
+/// The workspace's joint transforms (body i in its parent) if it holds the kinematics of
+/// `model` at exactly `q` (bit for bit, as [`kinematics`] reuses them), else `None`.
+pub(crate) fn cached_joint_transforms<'a>(
+    model: &Model,
+    data: &'a Data,
+    q: &[f64],
+) -> Option<&'a [Transform]> {
+    if data.kin_id != model.kin_id || data.kin_q.len() != q.len() || data.xrel.len() != model.n {
+        return None;
+    }
+    for i in 0..q.len() {
+        if data.kin_q[i].to_bits() != q[i].to_bits() {
+            return None;
+        }
+    }
+    Some(&data.xrel)
+}
+
 /// Forward pass of the Slotine–Li recursion: actual velocities v, reference velocities v_r and
 /// reference accelerations a_r of every body (base acceleration −g when `with_gravity`).
 fn forward_pass(

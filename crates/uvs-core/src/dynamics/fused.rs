@@ -152,6 +152,9 @@ pub struct SlotineLiKernel<const N: usize> {
     joints: [Joint; N],
     /// Gravity acceleration in the base frame.
     gravity: V3,
+    /// Every signed joint axis is `±z` of its joint frame (the Gen3's URDF): the passes then
+    /// skip the zero axis components (the same values; see [`SlotineLiKernel::passes`]).
+    z_axes: bool,
 }
 
 /// The 3×3 entries of a nalgebra matrix, row-major.
@@ -251,9 +254,13 @@ impl<const N: usize> SlotineLiKernel<N> {
             };
         }
         let g = model.gravity;
+        let z_axes = joints
+            .iter()
+            .all(|j| j.axis[0] == 0.0 && j.axis[1] == 0.0 && j.axis[2].abs() == 1.0);
         Ok(SlotineLiKernel {
             joints,
             gravity: [g.x, g.y, g.z],
+            z_axes,
         })
     }
 
@@ -297,6 +304,90 @@ impl<const N: usize> SlotineLiKernel<N> {
             let (s, c) = q[i].sin_cos();
             sc[i] = [s, c];
         }
+        if self.z_axes {
+            // Axis ±z: `I + K²` keeps only the third column and `K²`, `K` only the first two,
+            // so the third column of `R_t Rot` is `R_t`'s and the other two are `c p1 + s p2`.
+            let rotation = |i: usize| {
+                let j = &self.joints[i];
+                let [s, c] = sc[i];
+                let mut r = [[0.0; 3]; 3];
+                for a in 0..3 {
+                    r[a][0] = c * j.p1[a][0] + s * j.p2[a][0];
+                    r[a][1] = c * j.p1[a][1] + s * j.p2[a][1];
+                    r[a][2] = j.p0[a][2];
+                }
+                r
+            };
+            self.passes::<true>(rotation, dq, dq_r, ddq_r, params, sigma, tau, grad);
+        } else {
+            let rotation = |i: usize| {
+                let j = &self.joints[i];
+                let [s, c] = sc[i];
+                let mut r = [[0.0; 3]; 3];
+                for a in 0..3 {
+                    for b in 0..3 {
+                        r[a][b] = j.p0[a][b] + c * j.p1[a][b] + s * j.p2[a][b];
+                    }
+                }
+                r
+            };
+            self.passes::<false>(rotation, dq, dq_r, ddq_r, params, sigma, tau, grad);
+        }
+        Ok(())
+    }
+
+    /// [`SlotineLiKernel::torque_and_gradient`] with the joint rotations given: `rot[i]` is
+    /// body i's rotation in its parent (child axes in parent coordinates, `R_t Rot(a_i, q_i)`),
+    /// e.g. the workspace's kinematics at `q` ([`super::Data`], already computed for the point
+    /// Jacobians of Wang & Liu eq. (6)), so that the kernel computes no `sin_cos` of its own.
+    /// With a sign map the rotations are those of the model's own angles `sign ∘ q`
+    /// (`Rot(s a, q) = Rot(a, s q)`); `q` is still checked as before.
+    #[allow(clippy::too_many_arguments)]
+    pub(crate) fn torque_and_gradient_with_rotations(
+        &self,
+        rot: &[super::Transform],
+        q: &[f64; N],
+        dq: &[f64; N],
+        dq_r: &[f64; N],
+        ddq_r: &[f64; N],
+        params: &[f64],
+        sigma: &[f64; N],
+        tau: &mut [f64; N],
+        grad: &mut [f64],
+    ) -> Result<()> {
+        self.check(q, dq, dq_r, ddq_r, params, sigma, grad)?;
+        let rot: &[super::Transform; N] = rot.try_into().map_err(|_| UvsError::Shape {
+            arg: "rot",
+            expected: N,
+            got: rot.len(),
+        })?;
+        let rotation = |i: usize| m3(&rot[i].r);
+        if self.z_axes {
+            self.passes::<true>(rotation, dq, dq_r, ddq_r, params, sigma, tau, grad);
+        } else {
+            self.passes::<false>(rotation, dq, dq_r, ddq_r, params, sigma, tau, grad);
+        }
+        Ok(())
+    }
+
+    /// The three passes of [`SlotineLiKernel::torque_and_gradient`] (inputs checked), body i's
+    /// rotation in its parent given by `rotation(i)`. `Z` (every axis `±z`, the field `z_axes`):
+    /// `S q̇ = [0, 0, a_z q̇; 0]`, so the joint terms touch the third angular component only and
+    /// `v_r × S q̇` is `[v_{r,y}, −v_{r,x}, 0] a_z q̇` — the general expressions with their zero
+    /// products left out (the same values, up to the sign of a zero).
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    fn passes<const Z: bool>(
+        &self,
+        rotation: impl Fn(usize) -> M3,
+        dq: &[f64; N],
+        dq_r: &[f64; N],
+        ddq_r: &[f64; N],
+        params: &[f64],
+        sigma: &[f64; N],
+        tau: &mut [f64; N],
+        grad: &mut [f64],
+    ) {
         // 1. Kinematics and forward pass (sequential along the chain): body i's rotation in
         // its parent, v, v_r, a_r and w, in body coordinates.
         let mut rot = [[[0.0; 3]; 3]; N];
@@ -309,13 +400,7 @@ impl<const N: usize> SlotineLiKernel<N> {
         let (mut v, mut vr, mut ar, mut w) = (S6::ZERO, S6::ZERO, S6::ZERO, S6::ZERO);
         for i in 0..N {
             let j = &self.joints[i];
-            let [s, c] = sc[i];
-            let mut r = [[0.0; 3]; 3];
-            for a in 0..3 {
-                for b in 0..3 {
-                    r[a][b] = j.p0[a][b] + c * j.p1[a][b] + s * j.p2[a][b];
-                }
-            }
+            let r = rotation(i);
             let ax = &j.axis;
             let vj = scale(ax, dq[i]);
             if i == 0 {
@@ -331,12 +416,25 @@ impl<const N: usize> SlotineLiKernel<N> {
                 ar = motion_to_child(&r, &j.p, &ar);
                 w = motion_to_child(&r, &j.p, &w);
             }
-            v.a = add(&v.a, &vj);
-            vr.a = add(&vr.a, &scale(ax, dq_r[i]));
-            w.a = add(&w.a, &scale(ax, sigma[i]));
-            // a_r += S q̈_r + v_r × (S q̇)   (S q̇ = [a q̇; 0])
-            ar.a = add(&add(&ar.a, &scale(ax, ddq_r[i])), &cross(&vr.a, &vj));
-            ar.l = add(&ar.l, &cross(&vr.l, &vj));
+            if Z {
+                let az = ax[2];
+                let qz = vj[2];
+                v.a[2] += qz;
+                vr.a[2] += az * dq_r[i];
+                w.a[2] += az * sigma[i];
+                ar.a[0] += vr.a[1] * qz;
+                ar.a[1] -= vr.a[0] * qz;
+                ar.a[2] += az * ddq_r[i];
+                ar.l[0] += vr.l[1] * qz;
+                ar.l[1] -= vr.l[0] * qz;
+            } else {
+                v.a = add(&v.a, &vj);
+                vr.a = add(&vr.a, &scale(ax, dq_r[i]));
+                w.a = add(&w.a, &scale(ax, sigma[i]));
+                // a_r += S q̈_r + v_r × (S q̇)   (S q̇ = [a q̇; 0])
+                ar.a = add(&add(&ar.a, &scale(ax, ddq_r[i])), &cross(&vr.a, &vj));
+                ar.l = add(&ar.l, &cross(&vr.l, &vj));
+            }
             rot[i] = r;
             sv.set(i, &v);
             svr.set(i, &vr);
@@ -396,7 +494,11 @@ impl<const N: usize> SlotineLiKernel<N> {
                 f.a = add(&f.a, &child.a);
                 f.l = add(&f.l, &child.l);
             }
-            tau[i] = dot(&self.joints[i].axis, &f.a);
+            tau[i] = if Z {
+                self.joints[i].axis[2] * f.a[2]
+            } else {
+                dot(&self.joints[i].axis, &f.a)
+            };
             // Transported to the parent: ᵖX*꜀ f = [R f_a + p × R f_l ; R f_l].
             let r = &rot[i];
             let rf = mul(r, &f.l);
@@ -405,7 +507,6 @@ impl<const N: usize> SlotineLiKernel<N> {
                 l: rf,
             };
         }
-        Ok(())
     }
 
     /// The input checks of [`SlotineLiKernel::torque_and_gradient`], in the order and with the
@@ -527,6 +628,61 @@ impl ChainKernel {
             ChainKernel::J5(k) => run(k, x, params, sigma, tau, grad),
             ChainKernel::J6(k) => run(k, x, params, sigma, tau, grad),
             ChainKernel::J7(k) => run(k, x, params, sigma, tau, grad),
+        }
+    }
+
+    /// [`ChainKernel::torque_and_gradient`] with the joint rotations `rot` (body i in its
+    /// parent at `q`, as [`SlotineLiKernel::torque_and_gradient_with_rotations`]); `None` as
+    /// there on a slice of another length.
+    #[allow(clippy::too_many_arguments)]
+    #[inline]
+    pub(crate) fn torque_and_gradient_with_rotations(
+        &self,
+        rot: &[super::Transform],
+        q: &[f64],
+        dq: &[f64],
+        dq_r: &[f64],
+        ddq_r: &[f64],
+        params: &[f64],
+        sigma: &[f64],
+        tau: &mut [f64],
+        grad: &mut [f64],
+    ) -> Option<Result<()>> {
+        #[allow(clippy::too_many_arguments)]
+        fn run<const N: usize>(
+            k: &SlotineLiKernel<N>,
+            rot: &[super::Transform],
+            x: [&[f64]; 5],
+            params: &[f64],
+            sigma: &[f64],
+            tau: &mut [f64],
+            grad: &mut [f64],
+        ) -> Option<Result<()>> {
+            let tau: &mut [f64; N] = tau.try_into().ok()?;
+            if rot.len() != N {
+                return None;
+            }
+            Some(k.torque_and_gradient_with_rotations(
+                rot,
+                arr(x[0])?,
+                arr(x[1])?,
+                arr(x[2])?,
+                arr(x[3])?,
+                params,
+                arr(sigma)?,
+                tau,
+                grad,
+            ))
+        }
+        let x = [q, dq, dq_r, ddq_r, sigma];
+        match self {
+            ChainKernel::J1(k) => run(k, rot, x, params, sigma, tau, grad),
+            ChainKernel::J2(k) => run(k, rot, x, params, sigma, tau, grad),
+            ChainKernel::J3(k) => run(k, rot, x, params, sigma, tau, grad),
+            ChainKernel::J4(k) => run(k, rot, x, params, sigma, tau, grad),
+            ChainKernel::J5(k) => run(k, rot, x, params, sigma, tau, grad),
+            ChainKernel::J6(k) => run(k, rot, x, params, sigma, tau, grad),
+            ChainKernel::J7(k) => run(k, rot, x, params, sigma, tau, grad),
         }
     }
 }

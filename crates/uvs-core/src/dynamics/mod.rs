@@ -31,6 +31,7 @@ mod tests;
 mod urdf;
 pub use urdf::UrdfOptions;
 
+pub(crate) use algorithms::cached_joint_transforms;
 pub use algorithms::{
     coriolis_matrix, coriolis_matrix_by_columns, forward_dynamics, forward_kinematics, gravity,
     link_points_jacobians, link_pose, link_poses, mass_matrix, point_jacobian, regressor,

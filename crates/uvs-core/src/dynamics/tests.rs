@@ -1159,6 +1159,55 @@ fn chain_kernel_equals_the_fused_pass_for_every_dof() {
             .unwrap();
             assert!(rel_err(&tau, &tau_o) <= 1e-12, "dof {n}: τ");
             assert!(rel_err(&grad, &grad_o) <= 1e-12, "dof {n}: Yᵀσ");
+            // On the workspace's joint rotations (the pass above left its kinematics at q):
+            // the same products without the kernel's own sin/cos.
+            let rot = super::cached_joint_transforms(&model, &data, &q).expect("kinematics at q");
+            let (mut tau_r, mut grad_r) = (vec![0.0; n], vec![0.0; 10 * n]);
+            kernel
+                .torque_and_gradient_with_rotations(
+                    rot,
+                    &q,
+                    &dq,
+                    &dqr,
+                    &ddqr,
+                    &p,
+                    &sig,
+                    &mut tau_r,
+                    &mut grad_r,
+                )
+                .unwrap()
+                .unwrap();
+            assert!(rel_err(&tau_r, &tau_o) <= 1e-12, "dof {n}: τ, rotations");
+            assert!(
+                rel_err(&grad_r, &grad_o) <= 1e-12,
+                "dof {n}: Yᵀσ, rotations"
+            );
+            assert!(
+                rel_err(&tau_r, &tau) <= 1e-12,
+                "dof {n}: τ, rotations vs sin/cos"
+            );
+            assert!(
+                rel_err(&grad_r, &grad) <= 1e-12,
+                "dof {n}: Yᵀσ, rotations vs sin/cos"
+            );
+            // Another q (one ulp off), another model, or a wrong rotation count: not reused.
+            let mut q2 = q.clone();
+            q2[n - 1] = f64::from_bits(q2[n - 1].to_bits() + 1);
+            assert!(super::cached_joint_transforms(&model, &data, &q2).is_none());
+            assert!(super::cached_joint_transforms(&oblique(), &data, &q).is_none());
+            assert!(kernel
+                .torque_and_gradient_with_rotations(
+                    &rot[..n - 1],
+                    &q,
+                    &dq,
+                    &dqr,
+                    &ddqr,
+                    &p,
+                    &sig,
+                    &mut tau_r,
+                    &mut grad_r,
+                )
+                .is_none());
         }
         let long = vec![0.0; n + 1];
         let (mut tau, mut grad) = (vec![5.0; n], vec![5.0; 10 * n]);

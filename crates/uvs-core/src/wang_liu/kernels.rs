@@ -112,12 +112,22 @@ pub fn combined_matrix_q(
     check_len("y", dims.k(), y.len())?;
     check_len("jacobians", dims.k(), jac.len())?;
     q.fill(0.0);
+    // The rows of A (eq. (5), as `interaction_matrix`) against J_i's columns, column by column
+    // of the column-major storage (the same arithmetic, in the same order; A's fourth column
+    // meets the zero row of `[J_i; 0]`).
+    let _ = m34;
+    let n = dims.n();
     for (i, (yi, ji)) in y.iter().zip(jac.iter()).enumerate() {
-        let a = interaction_matrix(theta, m34, yi);
-        for r in 0..2 {
-            for c in 0..dims.n() {
-                q[(2 * i + r, c)] =
-                    a[(r, 0)] * ji[(0, c)] + a[(r, 1)] * ji[(1, c)] + a[(r, 2)] * ji[(2, c)];
+        let mut a = [[0.0; 3]; 2];
+        for c in 0..3 {
+            a[0][c] = theta[c] - yi[0] * theta[8 + c];
+            a[1][c] = theta[4 + c] - yi[1] * theta[8 + c];
+        }
+        for (mut qc, jc) in q.column_iter_mut().zip(ji.column_iter()).take(n) {
+            for r in 0..2 {
+                if let Some(out) = qc.get_mut(2 * i + r) {
+                    *out = a[r][0] * jc[0] + a[r][1] * jc[1] + a[r][2] * jc[2];
+                }
             }
         }
     }

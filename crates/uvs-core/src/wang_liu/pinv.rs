@@ -269,8 +269,9 @@ impl Pinv {
             for b in a..m {
                 let mut acc = 0.0;
                 if tall {
-                    for r in 0..rows {
-                        acc += q[(r, a)] * q[(r, b)];
+                    // Columns a and b of Q̂ (contiguous in the column-major storage).
+                    for (x, y) in q.column(a).iter().zip(q.column(b).iter()).take(rows) {
+                        acc += x * y;
                     }
                 } else {
                     for c in 0..n {

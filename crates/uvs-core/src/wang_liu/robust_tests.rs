@@ -751,3 +751,41 @@ fn barrier_ratio_sets_epsilon_relative_to_the_reference() {
         assert!(PotentialParams::relative_to(1.0, r).is_err());
     }
 }
+
+/// R9: the filter's fixed-size `M⁻¹v` ([`super::controller::cholesky_solve`]) is nalgebra's
+/// `Cholesky::solve` bit for bit: random information matrices `Σ WᵀW + diag(prior)` of 1–8
+/// points with priors over 12 decades (condition numbers up to ~1e12), random right-hand sides
+/// with zero, negative-zero and widely scaled entries.
+#[test]
+fn cholesky_solve_equals_nalgebra_bit_for_bit() {
+    use nalgebra::SMatrix;
+    let mut rng = Rng(0x0c_401e5);
+    for trial in 0..2000 {
+        let k = rng.int(1, 8);
+        let mut m = SMatrix::<f64, N_THETA, N_THETA>::zeros();
+        for _ in 0..k {
+            let x = rng.vec3(1.0);
+            let y = Vector2::new(rng.uniform(-1.0, 1.0), rng.uniform(-1.0, 1.0));
+            let w = regressor_w(&x, &y);
+            m += w.transpose() * w * 10f64.powf(rng.uniform(-3.0, 3.0));
+        }
+        for j in 0..N_THETA {
+            m[(j, j)] += 10f64.powf(rng.uniform(-9.0, 3.0));
+        }
+        let chol = nalgebra::linalg::Cholesky::new(m).expect("positive definite");
+        let v = Theta::from_fn(|j, _| match (trial + j) % 13 {
+            0 => 0.0,
+            1 => -0.0,
+            _ => rng.uniform(-1.0, 1.0) * 10f64.powf(rng.uniform(-6.0, 6.0)),
+        });
+        let want = chol.solve(&v);
+        let got = super::controller::cholesky_solve(&chol, &v);
+        for j in 0..N_THETA {
+            assert_eq!(
+                got[j].to_bits(),
+                want[j].to_bits(),
+                "trial {trial} entry {j}"
+            );
+        }
+    }
+}

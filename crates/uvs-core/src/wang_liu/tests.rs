@@ -220,6 +220,38 @@ fn eq4_interaction_matrix_gives_image_velocity() {
     }
 }
 
+/// Eq. (6): `combined_matrix_q` equals the blocks `A_i [J_i; 0]` built entry by entry from
+/// `interaction_matrix` (the former implementation), bit for bit, for every shape; the unused
+/// rows and columns are zero.
+#[test]
+fn eq6_combined_matrix_equals_the_blocks_bit_for_bit() {
+    let mut rng = Rng(66);
+    for _ in 0..200 {
+        let k = rng.int(1, K_MAX);
+        let n = rng.int(1, N_MAX);
+        let s = random_scene(&mut rng, k, n, 0.3);
+        let mut q = QMatrix::from_element(7.0);
+        combined_matrix_q(&s.theta, s.m34, &s.y, &s.jac, s.dims, &mut q).unwrap();
+        for r in 0..R_MAX {
+            for c in 0..N_MAX {
+                let want = if r < 2 * k && c < n {
+                    let (i, rr) = (r / 2, r % 2);
+                    let a = interaction_matrix(&s.theta, s.m34, &s.y[i]);
+                    let j = &s.jac[i];
+                    a[(rr, 0)] * j[(0, c)] + a[(rr, 1)] * j[(1, c)] + a[(rr, 2)] * j[(2, c)]
+                } else {
+                    0.0
+                };
+                assert_eq!(
+                    q[(r, c)].to_bits(),
+                    want.to_bits(),
+                    "k {k} n {n} ({r}, {c})"
+                );
+            }
+        }
+    }
+}
+
 #[test]
 fn eq5_interaction_matrix_has_rank_two_and_annihilates_the_point() {
     let mut rng = Rng(3);
