@@ -46,6 +46,26 @@ pub trait SlotineLiRegressor<const N: usize> {
         tau: &mut SVector<f64, N>,
         grad: &mut [f64],
     ) -> Result<()>;
+
+    /// [`SlotineLiRegressor::torque_and_gradient`] where `known[i]`, when given, is
+    /// `q[i].sin_cos()` (computed elsewhere in the same step), for an implementation that can
+    /// use it; the default ignores it.
+    #[allow(clippy::too_many_arguments)]
+    fn torque_and_gradient_with_sin_cos(
+        &mut self,
+        known: &[Option<(f64, f64)>; N],
+        q: &SVector<f64, N>,
+        dq: &SVector<f64, N>,
+        dq_r: &SVector<f64, N>,
+        ddq_r: &SVector<f64, N>,
+        params: &[f64],
+        sigma: &SVector<f64, N>,
+        tau: &mut SVector<f64, N>,
+        grad: &mut [f64],
+    ) -> Result<()> {
+        let _ = known;
+        self.torque_and_gradient(q, dq, dq_r, ddq_r, params, sigma, tau, grad)
+    }
 }
 
 /// Feature points fixed in one link of a known kinematic model: their base-frame positions
@@ -361,6 +381,32 @@ impl<const N: usize> SlotineLiRegressor<N> for ModelRegressor<N> {
         // One kinematic, one forward and one backward pass for both products, on stack
         // arrays, with the sign map folded into the kernel's axes.
         self.kernel.torque_and_gradient(
+            &q.data.0[0],
+            &dq.data.0[0],
+            &dq_r.data.0[0],
+            &ddq_r.data.0[0],
+            params,
+            &sigma.data.0[0],
+            &mut tau.data.0[0],
+            grad,
+        )
+    }
+
+    fn torque_and_gradient_with_sin_cos(
+        &mut self,
+        known: &[Option<(f64, f64)>; N],
+        q: &SVector<f64, N>,
+        dq: &SVector<f64, N>,
+        dq_r: &SVector<f64, N>,
+        ddq_r: &SVector<f64, N>,
+        params: &[f64],
+        sigma: &SVector<f64, N>,
+        tau: &mut SVector<f64, N>,
+        grad: &mut [f64],
+    ) -> Result<()> {
+        // The kernel's angles are θ itself (the sign map is folded into its axes).
+        self.kernel.torque_and_gradient_with_sin_cos(
+            known,
             &q.data.0[0],
             &dq.data.0[0],
             &dq_r.data.0[0],

@@ -59,16 +59,6 @@ fn mul(m: &M3, x: &V3) -> V3 {
     [dot(&m[0], x), dot(&m[1], x), dot(&m[2], x)]
 }
 
-/// `mᵀ·x`.
-#[inline(always)]
-fn tmul(m: &M3, x: &V3) -> V3 {
-    [
-        m[0][0] * x[0] + m[1][0] * x[1] + m[2][0] * x[2],
-        m[0][1] * x[0] + m[1][1] * x[1] + m[2][1] * x[2],
-        m[0][2] * x[0] + m[1][2] * x[1] + m[2][2] * x[2],
-    ]
-}
-
 /// A spatial motion or force vector `[angular; linear]` (Featherstone's convention, as
 /// [`super::Sv`]).
 #[derive(Clone, Copy, Debug, Default)]
@@ -168,35 +158,48 @@ fn m3(m: &nalgebra::Matrix3<f64>) -> M3 {
     o
 }
 
-/// `m·x` on a motion vector's parent coordinates → child coordinates: `ᶜXₚ m = [Rᵀm_a ;
-/// Rᵀ(m_l − p×m_a)]` (Featherstone's motion transform, as [`super::Transform::motion_to_child`]).
+/// Body i's block of `Yᵀσ` (Niemeyer & Slotine's `K_iᵀ w_i`, see
+/// [`SlotineLiKernel::torque_and_gradient`]): `A(a')ᵀw − ½(A(v_r)ᵀ(v×w) + A(v)ᵀ(v_r×w))` with
+/// `v = [ω; ν]`, `v_r = [ω_r; ν_r]`, `a' = a_r + ½ v×v_r`, reduced by `a×(b×c) = b(a·c) −
+/// c(a·b)` and the Jacobi identity (the triple products of the two halves cancel):
+///
+/// * mass: `w_l · c` with `c = a_{r,l} + ω × ν_r`;
+/// * first moment: `c × w_a − a_{r,a} × w_l + ω_r × (ω × w_l)`;
+/// * rotational inertia: `sym(w_a ⊗ a'_a) − ½ sym((ω × w_a) ⊗ ω_r) − ½ sym((ω_r × w_a) ⊗ ω)`
+///   (unchanged: only the angular parts of `v×w`, `v_r×w` enter).
+///
+/// The same values as the three terms `A(u)ᵀy = [y_l·u_l ; u_l×y_a − u_a×y_l ; y_a ⊗ u_a
+/// (symmetrised)]` of [`super::spatial::inertia_regressor_transpose_mul`] to rounding, with
+/// about 40 % fewer flops (tests against the slice-based fused pass and the explicit regressor, ≤ 1e-12).
 #[inline(always)]
-fn motion_to_child(r: &M3, p: &V3, m: &S6) -> S6 {
-    S6 {
-        a: tmul(r, &m.a),
-        l: tmul(r, &sub(&m.l, &cross(p, &m.a))),
+fn gradient_block(v: &S6, vr: &S6, ar: &S6, a1: &S6, w: &S6) -> [f64; 10] {
+    let c = add(&ar.l, &cross(&v.a, &vr.l));
+    let h = add(
+        &sub(&cross(&c, &w.a), &cross(&ar.a, &w.l)),
+        &cross(&vr.a, &cross(&v.a, &w.l)),
+    );
+    let x = cross(&v.a, &w.a);
+    let y = cross(&vr.a, &w.a);
+    let sym = |p: &V3, u: &V3| {
+        [
+            p[0] * u[0],
+            p[0] * u[1] + p[1] * u[0],
+            p[0] * u[2] + p[2] * u[0],
+            p[1] * u[1],
+            p[1] * u[2] + p[2] * u[1],
+            p[2] * u[2],
+        ]
+    };
+    let (s0, s1, s2) = (sym(&w.a, &a1.a), sym(&x, &vr.a), sym(&y, &v.a));
+    let mut g = [0.0; 10];
+    g[0] = dot(&w.l, &c);
+    g[1] = h[0];
+    g[2] = h[1];
+    g[3] = h[2];
+    for k in 0..6 {
+        g[4 + k] = s0[k] - 0.5 * (s1[k] + s2[k]);
     }
-}
-
-/// `∂(yᵀ I(π) u)/∂π` = `A(u)ᵀy` of [`super::spatial::inertia_regressor_transpose_mul`]:
-/// `[y_l·u_l ; u_l×y_a − u_a×y_l ; y_a ⊗ u_a (symmetrised)]`.
-#[inline(always)]
-fn inertia_gradient(u: &S6, y: &S6) -> [f64; 10] {
-    let (w, v) = (&u.a, &u.l);
-    let (ya, yl) = (&y.a, &y.l);
-    let h = sub(&cross(v, ya), &cross(w, yl));
-    [
-        dot(yl, v),
-        h[0],
-        h[1],
-        h[2],
-        ya[0] * w[0],
-        ya[0] * w[1] + ya[1] * w[0],
-        ya[0] * w[2] + ya[2] * w[0],
-        ya[1] * w[1],
-        ya[1] * w[2] + ya[2] * w[1],
-        ya[2] * w[2],
-    ]
+    g
 }
 
 /// `I·u = [I_o ω + h×v ; m v − h×ω]` for the 10 inertial parameters
@@ -296,12 +299,37 @@ impl<const N: usize> SlotineLiKernel<N> {
         tau: &mut [f64; N],
         grad: &mut [f64],
     ) -> Result<()> {
+        self.torque_and_gradient_with_sin_cos(
+            &[None; N], q, dq, dq_r, ddq_r, params, sigma, tau, grad,
+        )
+    }
+
+    /// [`SlotineLiKernel::torque_and_gradient`] with some `(sin q_i, cos q_i)` already known
+    /// (`known[i]`, which must be `q[i].sin_cos()`: e.g. Leite–Lizarralde §1.1's abbreviations
+    /// `s1, c1, s2, c2` of the same step), so that only the others are computed: the same
+    /// result, bit for bit.
+    #[allow(clippy::too_many_arguments)]
+    pub fn torque_and_gradient_with_sin_cos(
+        &self,
+        known: &[Option<(f64, f64)>; N],
+        q: &[f64; N],
+        dq: &[f64; N],
+        dq_r: &[f64; N],
+        ddq_r: &[f64; N],
+        params: &[f64],
+        sigma: &[f64; N],
+        tau: &mut [f64; N],
+        grad: &mut [f64],
+    ) -> Result<()> {
         self.check(q, dq, dq_r, ddq_r, params, sigma, grad)?;
         // The joint angles' sines and cosines first: no call inside the passes (every vector
         // register is caller-saved, so a call there spills the whole state).
         let mut sc = [[0.0; 2]; N];
         for i in 0..N {
-            let (s, c) = q[i].sin_cos();
+            let (s, c) = match known[i] {
+                Some(k) => k,
+                None => q[i].sin_cos(),
+            };
             sc[i] = [s, c];
         }
         if self.z_axes {
@@ -397,49 +425,74 @@ impl<const N: usize> SlotineLiKernel<N> {
             Soa6::<N>::ZERO,
             Soa6::<N>::ZERO,
         );
-        let (mut v, mut vr, mut ar, mut w) = (S6::ZERO, S6::ZERO, S6::ZERO, S6::ZERO);
+        // The four motion vectors as lanes (`ma[c][k]`, `ml[c][k]`: component c of vector k;
+        // k = 0 v, 1 v_r, 2 a_r, 3 w), so that the one transform they all take per joint is a
+        // loop over the lanes (vectorised across them); the same arithmetic as
+        // Featherstone's motion transform `ᶜXₚ m = [Rᵀm_a ; Rᵀ(m_l − p×m_a)]`
+        // ([`super::Transform::motion_to_child`]) on each.
+        let mut ma = [[0.0; 4]; 3];
+        let mut ml = [[0.0; 4]; 3];
+        // The base is at rest and accelerates at −g.
+        for c in 0..3 {
+            ml[c][2] = -self.gravity[c];
+        }
         for i in 0..N {
             let j = &self.joints[i];
             let r = rotation(i);
+            let p = &j.p;
+            let mut t = [[0.0; 4]; 3];
+            for k in 0..4 {
+                t[0][k] = ml[0][k] - (p[1] * ma[2][k] - p[2] * ma[1][k]);
+                t[1][k] = ml[1][k] - (p[2] * ma[0][k] - p[0] * ma[2][k]);
+                t[2][k] = ml[2][k] - (p[0] * ma[1][k] - p[1] * ma[0][k]);
+            }
+            let (mut na, mut nl) = ([[0.0; 4]; 3], [[0.0; 4]; 3]);
+            for a in 0..3 {
+                for k in 0..4 {
+                    na[a][k] = r[0][a] * ma[0][k] + r[1][a] * ma[1][k] + r[2][a] * ma[2][k];
+                    nl[a][k] = r[0][a] * t[0][k] + r[1][a] * t[1][k] + r[2][a] * t[2][k];
+                }
+            }
+            (ma, ml) = (na, nl);
             let ax = &j.axis;
             let vj = scale(ax, dq[i]);
-            if i == 0 {
-                // The base is at rest and accelerates at −g.
-                let ag = S6 {
-                    a: [0.0; 3],
-                    l: scale(&self.gravity, -1.0),
-                };
-                ar = motion_to_child(&r, &j.p, &ag);
-            } else {
-                v = motion_to_child(&r, &j.p, &v);
-                vr = motion_to_child(&r, &j.p, &vr);
-                ar = motion_to_child(&r, &j.p, &ar);
-                w = motion_to_child(&r, &j.p, &w);
-            }
             if Z {
                 let az = ax[2];
                 let qz = vj[2];
-                v.a[2] += qz;
-                vr.a[2] += az * dq_r[i];
-                w.a[2] += az * sigma[i];
-                ar.a[0] += vr.a[1] * qz;
-                ar.a[1] -= vr.a[0] * qz;
-                ar.a[2] += az * ddq_r[i];
-                ar.l[0] += vr.l[1] * qz;
-                ar.l[1] -= vr.l[0] * qz;
+                ma[2][0] += qz;
+                ma[2][1] += az * dq_r[i];
+                ma[2][3] += az * sigma[i];
+                ma[0][2] += ma[1][1] * qz;
+                ma[1][2] -= ma[0][1] * qz;
+                ma[2][2] += az * ddq_r[i];
+                ml[0][2] += ml[1][1] * qz;
+                ml[1][2] -= ml[0][1] * qz;
             } else {
-                v.a = add(&v.a, &vj);
-                vr.a = add(&vr.a, &scale(ax, dq_r[i]));
-                w.a = add(&w.a, &scale(ax, sigma[i]));
+                for c in 0..3 {
+                    ma[c][0] += vj[c];
+                    ma[c][1] += ax[c] * dq_r[i];
+                    ma[c][3] += ax[c] * sigma[i];
+                }
                 // a_r += S q̈_r + v_r × (S q̇)   (S q̇ = [a q̇; 0])
-                ar.a = add(&add(&ar.a, &scale(ax, ddq_r[i])), &cross(&vr.a, &vj));
-                ar.l = add(&ar.l, &cross(&vr.l, &vj));
+                let vra = [ma[0][1], ma[1][1], ma[2][1]];
+                let vrl = [ml[0][1], ml[1][1], ml[2][1]];
+                let (ca, cl) = (cross(&vra, &vj), cross(&vrl, &vj));
+                for c in 0..3 {
+                    ma[c][2] = (ma[c][2] + ax[c] * ddq_r[i]) + ca[c];
+                    ml[c][2] += cl[c];
+                }
             }
             rot[i] = r;
-            sv.set(i, &v);
-            svr.set(i, &vr);
-            sar.set(i, &ar);
-            sw.set(i, &w);
+            for c in 0..3 {
+                sv.a[c][i] = ma[c][0];
+                sv.l[c][i] = ml[c][0];
+                svr.a[c][i] = ma[c][1];
+                svr.l[c][i] = ml[c][1];
+                sar.a[c][i] = ma[c][2];
+                sar.l[c][i] = ml[c][2];
+                sw.a[c][i] = ma[c][3];
+                sw.l[c][i] = ml[c][3];
+            }
         }
         // 2. Every body's own terms (independent across bodies: one loop, vectorised across
         // them): the body force and body i's block of Yᵀσ.
@@ -472,11 +525,9 @@ impl<const N: usize> SlotineLiKernel<N> {
                     l: add(&fa.l, &scale(&add(&g1.l, &g2.l), 0.5)),
                 },
             );
-            let g = inertia_gradient(&a1, &w);
-            let pg = inertia_gradient(&vr, &v.cross_motion(&w));
-            let rg = inertia_gradient(&v, &vr.cross_motion(&w));
+            let g = gradient_block(&v, &vr, &ar, &a1, &w);
             for k in 0..10 {
-                gm[k][i] = g[k] - 0.5 * (pg[k] + rg[k]);
+                gm[k][i] = g[k];
             }
         }
         for i in 0..N {

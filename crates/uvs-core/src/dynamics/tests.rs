@@ -990,6 +990,35 @@ fn kernel_against_references<const N: usize>(model: &Model, rng: &mut Rng, draws
         kernel
             .torque_and_gradient(&th, &dth, &dthr, &ddthr, &p, &sig, &mut tau, &mut grad)
             .unwrap();
+        // With some sin/cos given (each joint in turn, and the first two as the Leite law
+        // gives them): bit for bit the same.
+        for mask in 0..=N {
+            let known: [Option<(f64, f64)>; N] = std::array::from_fn(|i| {
+                (i == mask || (mask == N && i < 2)).then(|| th[i].sin_cos())
+            });
+            let (mut tau_k, mut grad_k) = ([0.0; N], vec![0.0; 10 * N]);
+            kernel
+                .torque_and_gradient_with_sin_cos(
+                    &known,
+                    &th,
+                    &dth,
+                    &dthr,
+                    &ddthr,
+                    &p,
+                    &sig,
+                    &mut tau_k,
+                    &mut grad_k,
+                )
+                .unwrap();
+            assert!(tau_k
+                .iter()
+                .zip(&tau)
+                .all(|(a, b)| a.to_bits() == b.to_bits()));
+            assert!(grad_k
+                .iter()
+                .zip(&grad)
+                .all(|(a, b)| a.to_bits() == b.to_bits()));
+        }
         // The model's convention: q = sign ∘ θ, τ_θ = sign ∘ τ_q, Y_θᵀσ = Y_qᵀ(sign ∘ σ).
         let to_q = |x: &[f64; N]| -> Vec<f64> { (0..N).map(|i| sign[i] * x[i]).collect() };
         let (q, dq, dqr, ddqr, sq) = (to_q(&th), to_q(&dth), to_q(&dthr), to_q(&ddthr), to_q(&sig));

@@ -193,7 +193,7 @@ impl InformationFilter {
 
     /// `M⁻¹ v` (`None` before the first frame).
     pub fn solve(&self, v: &Theta) -> Option<Theta> {
-        self.chol.as_ref().map(|c| cholesky_solve(c, v))
+        self.chol.as_ref().map(|c| c.solve(v))
     }
 
     /// One frame of the filter. Returns the new θ̂ (or `None`: dead zone, or a degenerate
@@ -235,7 +235,7 @@ impl InformationFilter {
             m[(j, j)] += self.prior[j];
         }
         let chol = nalgebra::linalg::Cholesky::new(m)?;
-        let h = cholesky_solve(&chol, &g);
+        let h = chol.solve(&g);
         let q = e2 - g.dot(&h);
         if self.chol.is_none() {
             // The first frame fixes the metric (prior only) even if it is not used.
@@ -274,7 +274,7 @@ impl InformationFilter {
                     a[8] = xi[0];
                     a[9] = xi[1];
                     a[10] = xi[2];
-                    let ma = cholesky_solve(chol, &a);
+                    let ma = chol.solve(&a);
                     let den = a.dot(&ma);
                     if den > 0.0 && den.is_finite() {
                         *th += ma * ((b - ax) / den);
@@ -289,52 +289,6 @@ impl InformationFilter {
         }
         moved
     }
-}
-
-/// `M⁻¹ v` from the Cholesky factor `M = L Lᵀ` of the information filter's metric (R9):
-/// nalgebra's `Cholesky::solve` (forward substitution by columns, then `Lᵀ` by rows with its
-/// dot product's eight partial sums from eight entries on) with the same arithmetic in the
-/// same order, on the fixed 11×11 storage: bit for bit the same result, without the
-/// dynamically sized views (test `cholesky_solve_equals_nalgebra_bit_for_bit`).
-pub(crate) fn cholesky_solve(
-    chol: &nalgebra::linalg::Cholesky<f64, nalgebra::Const<N_THETA>>,
-    v: &Theta,
-) -> Theta {
-    let l = chol.l_dirty();
-    let mut b = *v;
-    // L y = v: column i scales its pivot, then updates the rows below (nalgebra's axpy,
-    // `b_r = (−y_i) L_ri · 1 + 1 · b_r`, which is `b_r − y_i L_ri` exactly).
-    for i in 0..N_THETA {
-        let coeff = b[i] / l[(i, i)];
-        b[i] = coeff;
-        for r in i + 1..N_THETA {
-            b[r] -= coeff * l[(r, i)];
-        }
-    }
-    // Lᵀ x = y, from the last row up: `x_i = (y_i − L[i+1.., i] · x[i+1..]) / L_ii`.
-    for i in (0..N_THETA).rev() {
-        let len = N_THETA - i - 1;
-        let mut dot = 0.0;
-        let mut j = i + 1;
-        if len >= 8 {
-            let mut acc = [0.0; 8];
-            while N_THETA - j >= 8 {
-                for (t, a) in acc.iter_mut().enumerate() {
-                    *a += l[(j + t, i)] * b[j + t];
-                }
-                j += 8;
-            }
-            dot += acc[0] + acc[4];
-            dot += acc[1] + acc[5];
-            dot += acc[2] + acc[6];
-            dot += acc[3] + acc[7];
-        }
-        for r in j..N_THETA {
-            dot += l[(r, i)] * b[r];
-        }
-        b[i] = (b[i] - dot) / l[(i, i)];
-    }
-    b
 }
 
 /// Robust law, the prior metric `Γ'` of the information filter (R9a): `Γ` with the entries

@@ -123,11 +123,11 @@ pub fn combined_matrix_q(
             a[0][c] = theta[c] - yi[0] * theta[8 + c];
             a[1][c] = theta[4 + c] - yi[1] * theta[8 + c];
         }
-        for (mut qc, jc) in q.column_iter_mut().zip(ji.column_iter()).take(n) {
+        let (qs, js) = (q.as_mut_slice(), ji.as_slice());
+        for c in 0..n {
+            let jc = &js[3 * c..3 * c + 3];
             for r in 0..2 {
-                if let Some(out) = qc.get_mut(2 * i + r) {
-                    *out = a[r][0] * jc[0] + a[r][1] * jc[1] + a[r][2] * jc[2];
-                }
+                qs[R_MAX * c + 2 * i + r] = a[r][0] * jc[0] + a[r][1] * jc[1] + a[r][2] * jc[2];
             }
         }
     }

@@ -269,9 +269,8 @@ impl Pinv {
             for b in a..m {
                 let mut acc = 0.0;
                 if tall {
-                    // Columns a and b of Q̂ (contiguous in the column-major storage).
-                    for (x, y) in q.column(a).iter().zip(q.column(b).iter()).take(rows) {
-                        acc += x * y;
+                    for r in 0..rows {
+                        acc += q[(r, a)] * q[(r, b)];
                     }
                 } else {
                     for c in 0..n {

@@ -322,9 +322,29 @@ pub fn torque_law<const N: usize, R: SlotineLiRegressor<N>>(
     k_d: &nalgebra::SVector<f64, N>,
     grad: &mut [f64],
 ) -> Result<nalgebra::SVector<f64, N>> {
+    torque_law_with_sin_cos(regressor, &[None; N], q, dq, dq_r, ddq_r, a_d, k_d, grad)
+}
+
+/// [`torque_law`] (Leite–Lizarralde Table 1, `τ = Y_d â_d − K_D σ`, `Y_dᵀσ` into `grad`) with
+/// `known[i]`, when given, the `sin_cos` of `q[i]` already computed this step (§1.1's `s1, c1,
+/// s2, c2`), passed to [`SlotineLiRegressor::torque_and_gradient_with_sin_cos`]: the same
+/// result.
+#[allow(clippy::too_many_arguments)]
+pub fn torque_law_with_sin_cos<const N: usize, R: SlotineLiRegressor<N>>(
+    regressor: &mut R,
+    known: &[Option<(f64, f64)>; N],
+    q: &nalgebra::SVector<f64, N>,
+    dq: &nalgebra::SVector<f64, N>,
+    dq_r: &nalgebra::SVector<f64, N>,
+    ddq_r: &nalgebra::SVector<f64, N>,
+    a_d: &[f64],
+    k_d: &nalgebra::SVector<f64, N>,
+    grad: &mut [f64],
+) -> Result<nalgebra::SVector<f64, N>> {
     let sigma = dq - dq_r;
     let mut tau = nalgebra::SVector::<f64, N>::zeros();
-    regressor.torque_and_gradient(q, dq, dq_r, ddq_r, a_d, &sigma, &mut tau, grad)?;
+    regressor
+        .torque_and_gradient_with_sin_cos(known, q, dq, dq_r, ddq_r, a_d, &sigma, &mut tau, grad)?;
     Ok(tau - k_d.component_mul(&sigma))
 }
 

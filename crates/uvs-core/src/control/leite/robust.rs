@@ -37,7 +37,8 @@ use super::projective::{
 };
 use super::LeiteState;
 use super::{
-    output_errors, pitch_task, torque_law, FeatureReference, LeiteController, ReferenceFilter,
+    output_errors, pitch_task, torque_law_with_sin_cos, FeatureReference, LeiteController,
+    ReferenceFilter,
 };
 use crate::camera::OpticalAxis;
 use crate::control::servo::Events;
@@ -1209,8 +1210,16 @@ impl<R: SlotineLiRegressor<4>> LeiteController<R> {
             tau: g.ref_filter_tau,
         }
         .references(&st.u, &st.dq_r, &prev_u, dt);
-        let mut tau = match torque_law(
+        // §1.1's s1, c1, s2, c2 are the sin/cos of θ1, θ2: the torque law does not recompute them.
+        let known = [
+            Some((trig.s1, trig.c1)),
+            Some((trig.s2, trig.c2)),
+            None,
+            None,
+        ];
+        let mut tau = match torque_law_with_sin_cos(
             &mut self.regressor,
+            &known,
             theta,
             dtheta,
             &dq_r,
