@@ -59,6 +59,16 @@ fn mul(m: &M3, x: &V3) -> V3 {
     [dot(&m[0], x), dot(&m[1], x), dot(&m[2], x)]
 }
 
+/// `mᵀ·x`.
+#[inline(always)]
+fn tmul(m: &M3, x: &V3) -> V3 {
+    [
+        m[0][0] * x[0] + m[1][0] * x[1] + m[2][0] * x[2],
+        m[0][1] * x[0] + m[1][1] * x[1] + m[2][1] * x[2],
+        m[0][2] * x[0] + m[1][2] * x[1] + m[2][2] * x[2],
+    ]
+}
+
 /// A spatial motion or force vector `[angular; linear]` (Featherstone's convention, as
 /// [`super::Sv`]).
 #[derive(Clone, Copy, Debug, Default)]
@@ -158,6 +168,16 @@ fn m3(m: &nalgebra::Matrix3<f64>) -> M3 {
     o
 }
 
+/// `m·x` on a motion vector's parent coordinates → child coordinates: `ᶜXₚ m = [Rᵀm_a ;
+/// Rᵀ(m_l − p×m_a)]` (Featherstone's motion transform, as [`super::Transform::motion_to_child`]).
+#[inline(always)]
+fn motion_to_child(r: &M3, p: &V3, m: &S6) -> S6 {
+    S6 {
+        a: tmul(r, &m.a),
+        l: tmul(r, &sub(&m.l, &cross(p, &m.a))),
+    }
+}
+
 /// Body i's block of `Yᵀσ` (Niemeyer & Slotine's `K_iᵀ w_i`, see
 /// [`SlotineLiKernel::torque_and_gradient`]): `A(a')ᵀw − ½(A(v_r)ᵀ(v×w) + A(v)ᵀ(v_r×w))` with
 /// `v = [ω; ν]`, `v_r = [ω_r; ν_r]`, `a' = a_r + ½ v×v_r`, reduced by `a×(b×c) = b(a·c) −
@@ -170,7 +190,8 @@ fn m3(m: &nalgebra::Matrix3<f64>) -> M3 {
 ///
 /// The same values as the three terms `A(u)ᵀy = [y_l·u_l ; u_l×y_a − u_a×y_l ; y_a ⊗ u_a
 /// (symmetrised)]` of [`super::spatial::inertia_regressor_transpose_mul`] to rounding, with
-/// about 40 % fewer flops (tests against the slice-based fused pass and the explicit regressor, ≤ 1e-12).
+/// about a third fewer flops (tests against the slice-based fused pass and the explicit
+/// regressor, ≤ 1e-12).
 #[inline(always)]
 fn gradient_block(v: &S6, vr: &S6, ar: &S6, a1: &S6, w: &S6) -> [f64; 10] {
     let c = add(&ar.l, &cross(&v.a, &vr.l));
@@ -425,74 +446,49 @@ impl<const N: usize> SlotineLiKernel<N> {
             Soa6::<N>::ZERO,
             Soa6::<N>::ZERO,
         );
-        // The four motion vectors as lanes (`ma[c][k]`, `ml[c][k]`: component c of vector k;
-        // k = 0 v, 1 v_r, 2 a_r, 3 w), so that the one transform they all take per joint is a
-        // loop over the lanes (vectorised across them); the same arithmetic as
-        // Featherstone's motion transform `ᶜXₚ m = [Rᵀm_a ; Rᵀ(m_l − p×m_a)]`
-        // ([`super::Transform::motion_to_child`]) on each.
-        let mut ma = [[0.0; 4]; 3];
-        let mut ml = [[0.0; 4]; 3];
-        // The base is at rest and accelerates at −g.
-        for c in 0..3 {
-            ml[c][2] = -self.gravity[c];
-        }
+        let (mut v, mut vr, mut ar, mut w) = (S6::ZERO, S6::ZERO, S6::ZERO, S6::ZERO);
         for i in 0..N {
             let j = &self.joints[i];
             let r = rotation(i);
-            let p = &j.p;
-            let mut t = [[0.0; 4]; 3];
-            for k in 0..4 {
-                t[0][k] = ml[0][k] - (p[1] * ma[2][k] - p[2] * ma[1][k]);
-                t[1][k] = ml[1][k] - (p[2] * ma[0][k] - p[0] * ma[2][k]);
-                t[2][k] = ml[2][k] - (p[0] * ma[1][k] - p[1] * ma[0][k]);
-            }
-            let (mut na, mut nl) = ([[0.0; 4]; 3], [[0.0; 4]; 3]);
-            for a in 0..3 {
-                for k in 0..4 {
-                    na[a][k] = r[0][a] * ma[0][k] + r[1][a] * ma[1][k] + r[2][a] * ma[2][k];
-                    nl[a][k] = r[0][a] * t[0][k] + r[1][a] * t[1][k] + r[2][a] * t[2][k];
-                }
-            }
-            (ma, ml) = (na, nl);
             let ax = &j.axis;
             let vj = scale(ax, dq[i]);
+            if i == 0 {
+                // The base is at rest and accelerates at −g.
+                let ag = S6 {
+                    a: [0.0; 3],
+                    l: scale(&self.gravity, -1.0),
+                };
+                ar = motion_to_child(&r, &j.p, &ag);
+            } else {
+                v = motion_to_child(&r, &j.p, &v);
+                vr = motion_to_child(&r, &j.p, &vr);
+                ar = motion_to_child(&r, &j.p, &ar);
+                w = motion_to_child(&r, &j.p, &w);
+            }
             if Z {
                 let az = ax[2];
                 let qz = vj[2];
-                ma[2][0] += qz;
-                ma[2][1] += az * dq_r[i];
-                ma[2][3] += az * sigma[i];
-                ma[0][2] += ma[1][1] * qz;
-                ma[1][2] -= ma[0][1] * qz;
-                ma[2][2] += az * ddq_r[i];
-                ml[0][2] += ml[1][1] * qz;
-                ml[1][2] -= ml[0][1] * qz;
+                v.a[2] += qz;
+                vr.a[2] += az * dq_r[i];
+                w.a[2] += az * sigma[i];
+                ar.a[0] += vr.a[1] * qz;
+                ar.a[1] -= vr.a[0] * qz;
+                ar.a[2] += az * ddq_r[i];
+                ar.l[0] += vr.l[1] * qz;
+                ar.l[1] -= vr.l[0] * qz;
             } else {
-                for c in 0..3 {
-                    ma[c][0] += vj[c];
-                    ma[c][1] += ax[c] * dq_r[i];
-                    ma[c][3] += ax[c] * sigma[i];
-                }
+                v.a = add(&v.a, &vj);
+                vr.a = add(&vr.a, &scale(ax, dq_r[i]));
+                w.a = add(&w.a, &scale(ax, sigma[i]));
                 // a_r += S q̈_r + v_r × (S q̇)   (S q̇ = [a q̇; 0])
-                let vra = [ma[0][1], ma[1][1], ma[2][1]];
-                let vrl = [ml[0][1], ml[1][1], ml[2][1]];
-                let (ca, cl) = (cross(&vra, &vj), cross(&vrl, &vj));
-                for c in 0..3 {
-                    ma[c][2] = (ma[c][2] + ax[c] * ddq_r[i]) + ca[c];
-                    ml[c][2] += cl[c];
-                }
+                ar.a = add(&add(&ar.a, &scale(ax, ddq_r[i])), &cross(&vr.a, &vj));
+                ar.l = add(&ar.l, &cross(&vr.l, &vj));
             }
             rot[i] = r;
-            for c in 0..3 {
-                sv.a[c][i] = ma[c][0];
-                sv.l[c][i] = ml[c][0];
-                svr.a[c][i] = ma[c][1];
-                svr.l[c][i] = ml[c][1];
-                sar.a[c][i] = ma[c][2];
-                sar.l[c][i] = ml[c][2];
-                sw.a[c][i] = ma[c][3];
-                sw.l[c][i] = ml[c][3];
-            }
+            sv.set(i, &v);
+            svr.set(i, &vr);
+            sar.set(i, &ar);
+            sw.set(i, &w);
         }
         // 2. Every body's own terms (independent across bodies: one loop, vectorised across
         // them): the body force and body i's block of Yᵀσ.
