@@ -229,8 +229,11 @@ fn builtin_metrics_match_the_pre_refactor_values() {
         // saturation) is chaotic in the rounding of the torque law: multiplying the old
         // slice-based Slotine–Li torque by 1 + ε (one ulp) gave 36.30247634743915 px. The
         // fixed-size kernel (`dynamics::SlotineLiKernel`, equal to the old pass to 4.5e-15
-        // relative) gives the value pinned here.
-        ("leite-translation/printed", None, 41.585656855726846, 39.0),
+        // relative) gave 41.585656855726846 px. Issue 13 round 4 computes the kernel's block of
+        // Yᵀσ in a reduced form (`dynamics::fused::gradient_block`: the same products to
+        // rounding, ≤ 1e-12 relative against the explicit regressor); the adaptation's rounding
+        // moves this chaotic run to the value pinned here. The robust pin below is unchanged.
+        ("leite-translation/printed", None, 51.14996904342883, 39.0),
         // The robust law with the integral action R13 (integral_ratio = 1); 0.1762053236341818 px
         // before it. With the per-joint velocity bound R14 and the velocity damper R15
         // (velocity_ratio = 0.4, damper_gain = 1): 0.1064 px and max |τ| 31.9 N·m (was
