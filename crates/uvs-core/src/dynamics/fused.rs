@@ -288,6 +288,12 @@ impl<const N: usize> SlotineLiKernel<N> {
         })
     }
 
+    /// Whether every signed joint axis is `±z` of its joint frame, so that the passes take the
+    /// axis-specialised path (the same values as the general one).
+    pub fn axis_specialised(&self) -> bool {
+        self.z_axes
+    }
+
     /// Number of inertial parameters (10 per body).
     pub fn n_params(&self) -> usize {
         10 * N

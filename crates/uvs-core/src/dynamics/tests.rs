@@ -1070,6 +1070,18 @@ fn kernel_against_references<const N: usize>(model: &Model, rng: &mut Rng, draws
 /// random sign maps, and σ of the law, independent or 10⁻⁶ of θ̇.
 #[test]
 fn slotine_li_kernel_equals_the_fused_pass_and_the_explicit_regressor() {
+    // The Gen3's axes are all z (signs folded in: ±z), the oblique arm's are not: the tests
+    // below run both the axis-specialised and the general passes.
+    let sign = [1.0, -1.0, 1.0, -1.0];
+    assert!(SlotineLiKernel::<4>::new(&gen3_reduced(GEN3), &sign)
+        .unwrap()
+        .axis_specialised());
+    assert!(SlotineLiKernel::<7>::new(&gen3(), &[1.0; 7])
+        .unwrap()
+        .axis_specialised());
+    assert!(!SlotineLiKernel::<4>::new(&oblique(), &sign)
+        .unwrap()
+        .axis_specialised());
     let mut rng = Rng(0x0bad_cafe_1234_5678);
     let mut worst = 0.0f64;
     for model in models_with_random_params(&mut rng) {
