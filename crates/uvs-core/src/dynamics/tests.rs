@@ -990,6 +990,35 @@ fn kernel_against_references<const N: usize>(model: &Model, rng: &mut Rng, draws
         kernel
             .torque_and_gradient(&th, &dth, &dthr, &ddthr, &p, &sig, &mut tau, &mut grad)
             .unwrap();
+        // With some sin/cos given (each joint in turn, and the first two as the Leite law
+        // gives them): bit for bit the same.
+        for mask in 0..=N {
+            let known: [Option<(f64, f64)>; N] = std::array::from_fn(|i| {
+                (i == mask || (mask == N && i < 2)).then(|| th[i].sin_cos())
+            });
+            let (mut tau_k, mut grad_k) = ([0.0; N], vec![0.0; 10 * N]);
+            kernel
+                .torque_and_gradient_with_sin_cos(
+                    &known,
+                    &th,
+                    &dth,
+                    &dthr,
+                    &ddthr,
+                    &p,
+                    &sig,
+                    &mut tau_k,
+                    &mut grad_k,
+                )
+                .unwrap();
+            assert!(tau_k
+                .iter()
+                .zip(&tau)
+                .all(|(a, b)| a.to_bits() == b.to_bits()));
+            assert!(grad_k
+                .iter()
+                .zip(&grad)
+                .all(|(a, b)| a.to_bits() == b.to_bits()));
+        }
         // The model's convention: q = sign ∘ θ, τ_θ = sign ∘ τ_q, Y_θᵀσ = Y_qᵀ(sign ∘ σ).
         let to_q = |x: &[f64; N]| -> Vec<f64> { (0..N).map(|i| sign[i] * x[i]).collect() };
         let (q, dq, dqr, ddqr, sq) = (to_q(&th), to_q(&dth), to_q(&dthr), to_q(&ddthr), to_q(&sig));
@@ -1041,6 +1070,18 @@ fn kernel_against_references<const N: usize>(model: &Model, rng: &mut Rng, draws
 /// random sign maps, and σ of the law, independent or 10⁻⁶ of θ̇.
 #[test]
 fn slotine_li_kernel_equals_the_fused_pass_and_the_explicit_regressor() {
+    // The Gen3's axes are all z (signs folded in: ±z), the oblique arm's are not: the tests
+    // below run both the axis-specialised and the general passes.
+    let sign = [1.0, -1.0, 1.0, -1.0];
+    assert!(SlotineLiKernel::<4>::new(&gen3_reduced(GEN3), &sign)
+        .unwrap()
+        .axis_specialised());
+    assert!(SlotineLiKernel::<7>::new(&gen3(), &[1.0; 7])
+        .unwrap()
+        .axis_specialised());
+    assert!(!SlotineLiKernel::<4>::new(&oblique(), &sign)
+        .unwrap()
+        .axis_specialised());
     let mut rng = Rng(0x0bad_cafe_1234_5678);
     let mut worst = 0.0f64;
     for model in models_with_random_params(&mut rng) {
@@ -1159,6 +1200,55 @@ fn chain_kernel_equals_the_fused_pass_for_every_dof() {
             .unwrap();
             assert!(rel_err(&tau, &tau_o) <= 1e-12, "dof {n}: τ");
             assert!(rel_err(&grad, &grad_o) <= 1e-12, "dof {n}: Yᵀσ");
+            // On the workspace's joint rotations (the pass above left its kinematics at q):
+            // the same products without the kernel's own sin/cos.
+            let rot = super::cached_joint_transforms(&model, &data, &q).expect("kinematics at q");
+            let (mut tau_r, mut grad_r) = (vec![0.0; n], vec![0.0; 10 * n]);
+            kernel
+                .torque_and_gradient_with_rotations(
+                    rot,
+                    &q,
+                    &dq,
+                    &dqr,
+                    &ddqr,
+                    &p,
+                    &sig,
+                    &mut tau_r,
+                    &mut grad_r,
+                )
+                .unwrap()
+                .unwrap();
+            assert!(rel_err(&tau_r, &tau_o) <= 1e-12, "dof {n}: τ, rotations");
+            assert!(
+                rel_err(&grad_r, &grad_o) <= 1e-12,
+                "dof {n}: Yᵀσ, rotations"
+            );
+            assert!(
+                rel_err(&tau_r, &tau) <= 1e-12,
+                "dof {n}: τ, rotations vs sin/cos"
+            );
+            assert!(
+                rel_err(&grad_r, &grad) <= 1e-12,
+                "dof {n}: Yᵀσ, rotations vs sin/cos"
+            );
+            // Another q (one ulp off), another model, or a wrong rotation count: not reused.
+            let mut q2 = q.clone();
+            q2[n - 1] = f64::from_bits(q2[n - 1].to_bits() + 1);
+            assert!(super::cached_joint_transforms(&model, &data, &q2).is_none());
+            assert!(super::cached_joint_transforms(&oblique(), &data, &q).is_none());
+            assert!(kernel
+                .torque_and_gradient_with_rotations(
+                    &rot[..n - 1],
+                    &q,
+                    &dq,
+                    &dqr,
+                    &ddqr,
+                    &p,
+                    &sig,
+                    &mut tau_r,
+                    &mut grad_r,
+                )
+                .is_none());
         }
         let long = vec![0.0; n + 1];
         let (mut tau, mut grad) = (vec![5.0; n], vec![5.0; 10 * n]);
