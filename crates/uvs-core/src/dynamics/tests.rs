@@ -473,12 +473,23 @@ fn locked_model_is_the_restriction_of_the_full_model() {
         "target_link",
         Some(&["joint_1", "joint_2", "joint_4", "joint_6"]),
         &[
+            ("joint_7", locked[2]),
             ("joint_3", locked[0]),
             ("joint_5", locked[1]),
-            ("joint_7", locked[2]),
         ],
     )
     .unwrap();
+    // the locked joints are reported with their values, sorted by name; the full model has none
+    let expect: Vec<(String, f64)> = [("joint_3", 0.4), ("joint_5", -1.1), ("joint_7", 2.5)]
+        .iter()
+        .map(|&(j, v)| (j.to_string(), v))
+        .collect();
+    assert_eq!(red.locked_joints(), &expect[..]);
+    assert!(full.locked_joints().is_empty());
+    assert_eq!(
+        red.joint_names(),
+        ["joint_1", "joint_2", "joint_4", "joint_6"]
+    );
     let mut dr = Data::new(&red);
     let act = [0usize, 1, 3, 5];
     for _ in 0..10 {

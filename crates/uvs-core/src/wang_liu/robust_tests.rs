@@ -682,6 +682,84 @@ fn guard_case(rng: &mut Rng) -> (Theta, Theta, PotentialParams) {
     (theta, gamma, pp)
 }
 
+/// R10 in `WangLiu::step` with the information filter (R9, `memory_s > 0`): a step that leaves P
+/// (the same step without the guard ends outside P) is cut back into P and counted as a barrier
+/// step, since the barrier was not active (`|p(θ̂)| > ε`, ∂U/∂θ̂ = 0); a step that stays in P is
+/// not counted. The large step comes from the printed terms with a large K3.
+#[test]
+fn rls_rank_guard_cut_is_a_barrier_step() {
+    let mut rng = Rng(0x0bad_cafe);
+    let (mut cut, mut kept) = (0, 0);
+    for trial in 0..60 {
+        let s = random_scene(&mut rng, 1, 3, 0.3);
+        let p0 = potential::singularity_measure(&s.theta_hat);
+        let pp = PotentialParams::relative_to(p0, 0.99).unwrap();
+        let floor = pp.epsilon() - pp.phi();
+        let in_p = |t: &Theta| {
+            let p = potential::singularity_measure(t);
+            p * p0.signum() > 0.0 && p.abs() >= floor
+        };
+        let model = WangLiuModel {
+            dims: s.dims,
+            m34: s.m34,
+            gains: WangLiuGains {
+                lambda: 2.0,
+                k1: JointVector::repeat(5.0),
+                k2: 0.0,
+                k3: 10f64.powi(trial % 6),
+                gamma: Theta::repeat(1.0),
+                b1: Vector2::zeros(),
+                b2: Theta::zeros(),
+            },
+            potential: pp,
+            pinv: PinvConfig::default(),
+            qddot_r_tau: 0.0,
+            law: AdaptiveLaw::Robust,
+        };
+        let qd = s.qdot.as_slice()[..3].to_vec();
+        let inp = StepInput {
+            x: &s.x,
+            jacobians: &s.jac,
+            y: &s.y,
+            y_dot: &s.ydot,
+            qdot: &qd,
+            y_d: &s.y_d,
+            yd_dot: &s.yd_dot,
+            qdot_null: None,
+        };
+        let run = |guard: bool| {
+            let mut c = WangLiu::new(model, s.theta_hat).unwrap();
+            c.set_robust(RobustParams {
+                printed_terms: true,
+                rank_guard: guard,
+                ..RobustParams::default()
+            })
+            .unwrap();
+            c.step(&inp, 1e-2).unwrap();
+            (*c.theta_hat(), *c.events())
+        };
+        let (th_free, ev_free) = run(false);
+        let (th_guard, ev_guard) = run(true);
+        if ev_guard.regularised_steps > 0 {
+            continue;
+        }
+        assert_eq!(ev_free.barrier_steps, 0);
+        assert!(
+            in_p(&th_guard),
+            "trial {trial}: the guarded estimate left P"
+        );
+        if in_p(&th_free) {
+            assert_eq!(th_guard, th_free);
+            assert_eq!(ev_guard.barrier_steps, 0, "trial {trial}");
+            kept += 1;
+        } else {
+            assert_eq!(ev_guard.barrier_steps, 1, "trial {trial}");
+            cut += 1;
+        }
+    }
+    assert!(cut >= 5 && kept >= 5, "cut {cut} kept {kept}");
+}
+
 /// R10: a step that stays in P passes unchanged; from outside P the guard does not act; a step
 /// that crosses p = 0 ends in P (sign kept, |p| ≥ ε − φ), and for a truth beyond the tangent
 /// plane the guarded point's V_θ = ½‖θ − θ*‖²_Γ is at most the larger of its two ends.

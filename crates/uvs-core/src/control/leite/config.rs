@@ -587,6 +587,90 @@ mod tests {
         normalize(&t)
     }
 
+    /// A section with only `optical_axis` takes every default: the printed gains' own values
+    /// and, for the robust keys, `RobustGains::default()` (and its filter's) key by key.
+    #[test]
+    fn omitted_keys_take_the_defaults() {
+        let mut t = toml::Table::new();
+        t.insert("kind".into(), toml::Value::String("leite".into()));
+        t.insert("optical_axis".into(), toml::Value::String("-z".into()));
+        let c: LeiteConfig = parse_config(&normalize(&t).unwrap()).unwrap();
+        assert_eq!(
+            (c.law.as_str(), c.camera_model.as_str()),
+            ("robust", "projective")
+        );
+        assert_eq!((c.k_xy, c.k_a, c.k_o), (3.0, 3.0, 10.0));
+        assert_eq!((c.gamma_perp, c.gamma_z, c.gamma_d), (0.1, 2e-9, 0.01));
+        assert_eq!(c.k_d, [20.0, 20.0, 10.0, 2.0]);
+        assert_eq!(
+            (c.ref_filter_tau, c.pinv_eps, c.pinv_lambda_max),
+            (0.01, 1.0, 0.5)
+        );
+        assert_eq!(
+            (c.pitch_gain, c.pitch_d, c.sample_timeout),
+            (2.0, None, 0.1)
+        );
+        let r = RobustGains::default();
+        let got = [
+            c.gamma_perp_rel,
+            c.gamma_z_rel,
+            c.pinv_eps_rel,
+            c.pinv_lambda_rel,
+            c.dead_zone_px,
+            c.sigma_mod,
+            c.param_ratio,
+            c.gate_rel,
+            c.gate_min_px,
+            c.gate_area_rel,
+            c.gate_reset_s,
+            c.ref_blend_s,
+            c.ref_blend_speed,
+            c.limit_gain,
+            c.limit_margin,
+            c.u_max,
+            c.scale_id_s,
+            c.integral_ratio,
+            c.integral_limit,
+            c.velocity_ratio,
+            c.damper_gain,
+            c.damper_margin,
+            c.memory_s,
+            c.prior_frames,
+            c.offset_prior_ratio,
+            c.tilt_prior_frames,
+        ];
+        let want = [
+            r.gamma_perp_rel,
+            r.gamma_z_rel,
+            r.pinv_eps_rel,
+            r.pinv_lambda_rel,
+            r.dead_zone_px,
+            r.sigma_mod,
+            r.param_ratio,
+            r.gate_rel,
+            r.gate_min_px,
+            r.gate_area_rel,
+            r.gate_reset_s,
+            r.ref_blend_s,
+            r.ref_blend_speed,
+            r.limit_gain,
+            r.limit_margin,
+            r.u_max,
+            r.scale_id_s,
+            r.integral_ratio,
+            r.integral_limit,
+            r.velocity_ratio,
+            r.damper_gain,
+            r.damper_margin,
+            r.filter.memory_s,
+            r.filter.prior_frames,
+            r.filter.offset_prior_ratio,
+            r.filter.tilt_prior_frames,
+        ];
+        assert_eq!(got, want);
+        assert_eq!((c.latency_comp, c.known_links), (r.latency_comp, false));
+    }
+
     /// One rejection per rule of `validate`, and the accepted values.
     #[test]
     fn validate_rejects_each_rule() {

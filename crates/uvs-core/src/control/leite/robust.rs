@@ -1681,6 +1681,24 @@ pub(super) mod tests {
 
     /// R10: inside the margin the joint-limit velocity points away from the limit; outside it
     /// is zero.
+    /// R12's `c = Σ MᵀP / Σ|P|²` by hand, and each refusal: no frame, a non-finite sum, too
+    /// little predicted motion (rms `√(Σ|P|²/count)` below `min_rms`), `c ≤ 0`.
+    #[test]
+    fn scale_from_motion_is_the_least_squares_factor_or_none() {
+        // 4 frames, Σ|P|² = 3 (rms √0.75 ≈ 0.866), Σ MᵀP = 6: c = 2
+        assert_eq!(scale_from_motion(6.0, 3.0, 4, 0.5), Some(2.0));
+        assert_eq!(scale_from_motion(-1.5, 3.0, 4, 0.0), None);
+        assert_eq!(scale_from_motion(0.0, 3.0, 4, 0.0), None);
+        assert_eq!(scale_from_motion(6.0, 3.0, 4, 0.9), None);
+        assert_eq!(scale_from_motion(6.0, 0.0, 4, 0.0), None);
+        // no frame: None even with finite, positive sums
+        assert_eq!(scale_from_motion(6.0, 3.0, 0, 0.0), None);
+        // a non-finite sum with frames: None (not c = ∞ or NaN)
+        assert_eq!(scale_from_motion(f64::INFINITY, 3.0, 4, 0.0), None);
+        assert_eq!(scale_from_motion(6.0, f64::INFINITY, 4, 0.0), None);
+        assert_eq!(scale_from_motion(f64::NAN, 3.0, 4, 0.0), None);
+    }
+
     #[test]
     fn joint_limit_velocity_pushes_away_from_limits() {
         let lim = [[-2.0, 2.0]; 4];
