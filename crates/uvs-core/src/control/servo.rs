@@ -437,3 +437,43 @@ pub fn check_joint_args(
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `Events::merge` is the field-by-field sum (distinct counts in every field, both orders).
+    #[test]
+    fn merge_is_the_field_by_field_sum() {
+        let mut a = Events::default();
+        let mut b = Events::default();
+        for (i, (fa, fb)) in [
+            (&mut a.frames_accepted, &mut b.frames_accepted),
+            (&mut a.frames_stale, &mut b.frames_stale),
+            (&mut a.frames_future, &mut b.frames_future),
+            (&mut a.frames_outlier, &mut b.frames_outlier),
+            (&mut a.frames_invalid, &mut b.frames_invalid),
+            (&mut a.vision_lost, &mut b.vision_lost),
+            (&mut a.hold_steps, &mut b.hold_steps),
+            (&mut a.regularised_steps, &mut b.regularised_steps),
+            (&mut a.projection_steps, &mut b.projection_steps),
+            (
+                &mut a.adaptation_frozen_steps,
+                &mut b.adaptation_frozen_steps,
+            ),
+            (&mut a.joint_samples_rejected, &mut b.joint_samples_rejected),
+            (&mut a.joint_limit_steps, &mut b.joint_limit_steps),
+            (&mut a.barrier_steps, &mut b.barrier_steps),
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            *fa = 1000 * (i as u64 + 1);
+            *fb = i as u64 + 1;
+        }
+        let want: Vec<u64> = (1..=13).map(|i| 1001 * i).collect();
+        assert_eq!(a.merge(&b).values().to_vec(), want);
+        assert_eq!(b.merge(&a).values().to_vec(), want);
+        assert_eq!(a.merge(&Events::default()), a);
+    }
+}

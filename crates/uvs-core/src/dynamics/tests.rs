@@ -858,6 +858,60 @@ fn coriolis_two_pass_equals_the_column_by_column_reference() {
     }
 }
 
+/// `link_poses` fills every link's pose, each equal to `link_pose` of that link (oblique axes,
+/// links carried by a body and the base's own).
+#[test]
+fn link_poses_equal_link_pose_of_every_link() {
+    let mut rng = Rng(91);
+    for model in [oblique(), gen3_reduced(GEN3)] {
+        let mut data = Data::new(&model);
+        let nl = model.links().len();
+        for _ in 0..5 {
+            let q = rng.vec(model.dof(), 3.0);
+            let mut out = vec![Transform::default(); nl];
+            link_poses(&model, &mut data, &q, &mut out).unwrap();
+            let mut moved = 0;
+            for (i, o) in out.iter().enumerate() {
+                let want = link_pose(&model, &mut Data::new(&model), &q, i).unwrap();
+                assert_eq!(*o, want, "link {i}");
+                moved += usize::from(*o != Transform::default());
+            }
+            assert!(moved > 0, "no pose set");
+        }
+        let mut short = vec![Transform::default(); nl - 1];
+        assert!(link_poses(&model, &mut data, &vec![0.0; model.dof()], &mut short).is_err());
+    }
+}
+
+/// A mass matrix that is not positive definite (a negative `izz` loaded with the inertia check
+/// off: `M = izz + m·0.1² = −0.04`) is an error of `forward_dynamics`, not a NaN acceleration.
+#[test]
+fn forward_dynamics_refuses_a_mass_matrix_that_is_not_positive_definite() {
+    let origin = r#"xyz="0 0 0.1" rpy="0 0 0""#;
+    let bad = load(
+        &two_links(&inertial("1.0", "0.01", "0.01", "-0.05"), origin),
+        false,
+    )
+    .unwrap();
+    let mut data = Data::new(&bad);
+    let mut acc = [0.0];
+    let m = mass(&bad, &mut data, &[0.3]);
+    assert!((m[(0, 0)] + 0.04).abs() < 1e-12, "{m}");
+    assert!(matches!(
+        forward_dynamics(&bad, &mut data, &[0.3], &[0.0], &[1.0], &mut acc),
+        Err(crate::UvsError::Singular { .. })
+    ));
+    // the same arm with izz = +0.05: M = 0.06, q̈ = τ/M
+    let good = load(
+        &two_links(&inertial("1.0", "0.01", "0.01", "0.05"), origin),
+        false,
+    )
+    .unwrap();
+    let mut data = Data::new(&good);
+    forward_dynamics(&good, &mut data, &[0.3], &[0.0], &[1.2], &mut acc).unwrap();
+    assert!((acc[0] - 1.2 / 0.06).abs() < 1e-9, "{}", acc[0]);
+}
+
 #[test]
 fn link_points_jacobians_equal_point_jacobian_bit_for_bit() {
     let mut rng = Rng(77);
