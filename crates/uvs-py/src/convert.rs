@@ -808,9 +808,20 @@ pub fn matrix_out<'py>(
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
     match out {
         None => {
-            let view = numpy::ndarray::ArrayView2::from_shape((rows, cols), values)
-                .map_err(|e| PyValueError::new_err(format!("result shape: {e}")))?;
-            Ok(PyArray2::from_array(py, &view))
+            if values.len() != rows * cols {
+                return Err(PyValueError::new_err(format!(
+                    "result shape: {} values for {rows} × {cols}",
+                    values.len()
+                )));
+            }
+            // SAFETY: a new C-contiguous array that nothing else references yet, filled at
+            // once with the GIL held (what `PyArray2::from_array` does through an ndarray
+            // view, which costs more than the copy for small results).
+            let a = unsafe { PyArray2::<f64>::new(py, [rows, cols], false) };
+            unsafe { a.as_slice_mut() }
+                .map_err(|e| PyValueError::new_err(format!("result: {e}")))?
+                .copy_from_slice(values);
+            Ok(a)
         }
         Some(o) => {
             let a = o.cast::<PyArray2<f64>>().map_err(|_| {

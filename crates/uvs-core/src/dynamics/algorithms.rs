@@ -607,28 +607,54 @@ pub fn regressor(
     reference_pass(model, data, q, dq, dq_r, ddq_r)?;
     world_axes(model, data);
     y_out.fill(0.0);
-    // Block (j, i), j ≤ i: J_jᵀ (body i's regressor K_i in base coordinates).
+    // Block (j, i), j ≤ i: S_jᵀ (ⁱX*₀ K_i) = (ᵢX₀ S_j)ᵀ K_i — the pairing of a motion and a
+    // force is invariant, so either the 10 columns of body i's regressor K_i go to base
+    // coordinates (10 force transforms) or the i + 1 joint axes S_j (base coordinates) come to
+    // body i's (i + 1 motion transforms): the cheaper one, i.e. the axes while i + 1 < 10.
     for i in 0..n {
         let mut k = body_regressor(&data.v[i], &data.vr[i], &data.ar[i]);
         let x = &data.xworld[i];
-        for c in 0..10 {
-            let fc = x.force_to_parent(&column(&k, c));
-            set_column(&mut k, c, &fc);
+        let axes_to_body = regressor_axes_to_body(i);
+        if !axes_to_body {
+            for c in 0..10 {
+                let fc = x.force_to_parent(&column(&k, c));
+                set_column(&mut k, c, &fc);
+            }
         }
         for j in 0..=i {
-            let jj = data.cor[j].j;
+            let jj = if axes_to_body {
+                x.motion_to_child(&data.cor[j].j)
+            } else {
+                data.cor[j].j
+            };
             let row = &mut y_out[j * cols + 10 * i..j * cols + 10 * i + 10];
-            for (c, r) in row.iter_mut().enumerate() {
-                *r = jj.a.x * k[(0, c)]
-                    + jj.a.y * k[(1, c)]
-                    + jj.a.z * k[(2, c)]
-                    + jj.l.x * k[(3, c)]
-                    + jj.l.y * k[(4, c)]
-                    + jj.l.z * k[(5, c)];
-            }
+            block_row(&jj, &k, row);
         }
     }
     Ok(())
+}
+
+/// Whether [`regressor`] brings the joint axes to body `i`'s coordinates (`i + 1` motion
+/// transforms) rather than the body's 10 regressor columns to base coordinates: a cost choice
+/// only — both give the same block up to rounding (the test models have up to 12 joints, so
+/// both branches run), hence its mutants are equivalent (docs/testing.md).
+#[inline]
+fn regressor_axes_to_body(i: usize) -> bool {
+    i + 1 < 10
+}
+
+/// `row[c] = s · k_c` for the 10 columns `k_c` of a body regressor (a motion vector paired
+/// with forces given in the same coordinates).
+#[inline]
+fn block_row(s: &Sv, k: &SMatrix<f64, 6, 10>, row: &mut [f64]) {
+    for (c, r) in row.iter_mut().enumerate() {
+        *r = s.a.x * k[(0, c)]
+            + s.a.y * k[(1, c)]
+            + s.a.z * k[(2, c)]
+            + s.l.x * k[(3, c)]
+            + s.l.y * k[(4, c)]
+            + s.l.z * k[(5, c)];
+    }
 }
 
 /// `Y(q, q̇, q̇_r, q̈_r)ᵀ·σ` (length 10n) without forming Y, for adaptation laws such as

@@ -218,12 +218,42 @@ fn a_workspace_of_another_model_is_refused() {
     assert!(rnea(&a, &mut data_b, &q, &q, &q, &mut g).is_err());
 }
 
+/// A 12-joint chain whose every axis is oblique (no zero component) and whose joint frames
+/// are rotated: long enough for the algorithms' long-chain paths (the regressor maps body
+/// regressors to base coordinates from the 10th body on).
+fn long_oblique_chain() -> Model {
+    let n = 12;
+    let mut xml = String::from(r#"<robot name="long"><link name="l0"/>"#);
+    for i in 1..=n {
+        let k = i as f64;
+        let (m, c) = (0.5 + 0.1 * k, 0.01 * (k % 3.0) - 0.01);
+        xml += &format!(
+            r#"<link name="l{i}"><inertial><origin xyz="{c} {} 0.05"/><mass value="{m}"/>
+            <inertia ixx="0.02" iyy="0.025" izz="0.03" ixy="0" ixz="0" iyz="0"/></inertial></link>
+            <joint name="j{i}" type="revolute"><parent link="l{}"/><child link="l{i}"/>
+            <origin xyz="0.01 -0.02 0.1" rpy="{} {} {}"/><axis xyz="{} {} {}"/>
+            <limit lower="-3" upper="3" effort="30" velocity="2"/></joint>"#,
+            -c,
+            i - 1,
+            0.3 * (k * 0.7).sin(),
+            0.4 * (k * 1.3).cos(),
+            0.2 * k.sin(),
+            0.48,
+            if i % 2 == 0 { -0.6 } else { 0.6 },
+            0.64,
+        );
+    }
+    xml += "</robot>";
+    Model::from_urdf_str(&xml, "l0", &format!("l{n}"), None, &[]).unwrap()
+}
+
 fn models_with_random_params(rng: &mut Rng) -> Vec<Model> {
     let mut out = vec![
         gen3(),
         gen3_reduced(GEN3),
         gen3_reduced(GEN3_SEED),
         oblique(),
+        long_oblique_chain(),
     ];
     let p = rng.params(4);
     out.push(oblique().with_parameters(&p).unwrap());
@@ -1153,6 +1183,7 @@ fn slotine_li_kernel_equals_the_fused_pass_and_the_explicit_regressor() {
         worst = worst.max(match model.dof() {
             4 => kernel_against_references::<4>(&model, &mut rng, 60),
             7 => kernel_against_references::<7>(&model, &mut rng, 60),
+            12 => kernel_against_references::<12>(&model, &mut rng, 20),
             n => panic!("unexpected dof {n}"),
         });
     }
