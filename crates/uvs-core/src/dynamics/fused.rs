@@ -652,41 +652,12 @@ impl ChainKernel {
         tau: &mut [f64],
         grad: &mut [f64],
     ) -> Option<Result<()>> {
-        fn run<const N: usize>(
-            k: &SlotineLiKernel<N>,
-            x: [&[f64]; 5],
-            params: &[f64],
-            sigma: &[f64],
-            tau: &mut [f64],
-            grad: &mut [f64],
-        ) -> Option<Result<()>> {
-            let tau: &mut [f64; N] = tau.try_into().ok()?;
-            Some(k.torque_and_gradient(
-                arr(x[0])?,
-                arr(x[1])?,
-                arr(x[2])?,
-                arr(x[3])?,
-                params,
-                arr(sigma)?,
-                tau,
-                grad,
-            ))
-        }
-        let x = [q, dq, dq_r, ddq_r, sigma];
-        match self {
-            ChainKernel::J1(k) => run(k, x, params, sigma, tau, grad),
-            ChainKernel::J2(k) => run(k, x, params, sigma, tau, grad),
-            ChainKernel::J3(k) => run(k, x, params, sigma, tau, grad),
-            ChainKernel::J4(k) => run(k, x, params, sigma, tau, grad),
-            ChainKernel::J5(k) => run(k, x, params, sigma, tau, grad),
-            ChainKernel::J6(k) => run(k, x, params, sigma, tau, grad),
-            ChainKernel::J7(k) => run(k, x, params, sigma, tau, grad),
-        }
+        self.dispatch(None, [q, dq, dq_r, ddq_r, sigma], params, tau, grad)
     }
 
     /// [`ChainKernel::torque_and_gradient`] with the joint rotations `rot` (body i in its
     /// parent at `q`, as [`SlotineLiKernel::torque_and_gradient_with_rotations`]); `None` as
-    /// there on a slice of another length.
+    /// there on a slice (or a `rot`) of another length.
     #[allow(clippy::too_many_arguments)]
     #[inline]
     pub(crate) fn torque_and_gradient_with_rotations(
@@ -701,41 +672,47 @@ impl ChainKernel {
         tau: &mut [f64],
         grad: &mut [f64],
     ) -> Option<Result<()>> {
-        #[allow(clippy::too_many_arguments)]
+        self.dispatch(Some(rot), [q, dq, dq_r, ddq_r, sigma], params, tau, grad)
+    }
+
+    /// The dispatch on the number of joints of both methods above: `x = [q, q̇, q̇_r, q̈_r, σ]`,
+    /// the kernel's own sin/cos when `rot` is `None`.
+    #[inline]
+    fn dispatch(
+        &self,
+        rot: Option<&[super::Transform]>,
+        x: [&[f64]; 5],
+        params: &[f64],
+        tau: &mut [f64],
+        grad: &mut [f64],
+    ) -> Option<Result<()>> {
         fn run<const N: usize>(
             k: &SlotineLiKernel<N>,
-            rot: &[super::Transform],
+            rot: Option<&[super::Transform]>,
             x: [&[f64]; 5],
             params: &[f64],
-            sigma: &[f64],
             tau: &mut [f64],
             grad: &mut [f64],
         ) -> Option<Result<()>> {
             let tau: &mut [f64; N] = tau.try_into().ok()?;
-            if rot.len() != N {
-                return None;
-            }
-            Some(k.torque_and_gradient_with_rotations(
-                rot,
-                arr(x[0])?,
-                arr(x[1])?,
-                arr(x[2])?,
-                arr(x[3])?,
-                params,
-                arr(sigma)?,
-                tau,
-                grad,
-            ))
+            let (q, dq, dq_r, ddq_r, sigma) =
+                (arr(x[0])?, arr(x[1])?, arr(x[2])?, arr(x[3])?, arr(x[4])?);
+            Some(match rot {
+                None => k.torque_and_gradient(q, dq, dq_r, ddq_r, params, sigma, tau, grad),
+                Some(rot) if rot.len() == N => k.torque_and_gradient_with_rotations(
+                    rot, q, dq, dq_r, ddq_r, params, sigma, tau, grad,
+                ),
+                Some(_) => return None,
+            })
         }
-        let x = [q, dq, dq_r, ddq_r, sigma];
         match self {
-            ChainKernel::J1(k) => run(k, rot, x, params, sigma, tau, grad),
-            ChainKernel::J2(k) => run(k, rot, x, params, sigma, tau, grad),
-            ChainKernel::J3(k) => run(k, rot, x, params, sigma, tau, grad),
-            ChainKernel::J4(k) => run(k, rot, x, params, sigma, tau, grad),
-            ChainKernel::J5(k) => run(k, rot, x, params, sigma, tau, grad),
-            ChainKernel::J6(k) => run(k, rot, x, params, sigma, tau, grad),
-            ChainKernel::J7(k) => run(k, rot, x, params, sigma, tau, grad),
+            ChainKernel::J1(k) => run(k, rot, x, params, tau, grad),
+            ChainKernel::J2(k) => run(k, rot, x, params, tau, grad),
+            ChainKernel::J3(k) => run(k, rot, x, params, tau, grad),
+            ChainKernel::J4(k) => run(k, rot, x, params, tau, grad),
+            ChainKernel::J5(k) => run(k, rot, x, params, tau, grad),
+            ChainKernel::J6(k) => run(k, rot, x, params, tau, grad),
+            ChainKernel::J7(k) => run(k, rot, x, params, tau, grad),
         }
     }
 }
