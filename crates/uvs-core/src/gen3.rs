@@ -98,6 +98,29 @@ impl Trig {
             c246,
         }
     }
+
+    /// The sines and cosines of the four joint angles `theta = [θ1, θ2, θ4, θ6]` from the
+    /// abbreviations, without another `sin_cos`: `θ1`, `θ2` directly, and by the subtraction
+    /// formulas `θ4 = θ2 − (θ2 − θ4)`, `θ6 = (θ2 − θ4) − (θ2 − θ4 − θ6)`:
+    /// `sin θ4 = s2 c24 − c2 s24`, `cos θ4 = c2 c24 + s2 s24`, `sin θ6 = s24 c246 − c24 s246`,
+    /// `cos θ6 = c24 c246 + s24 s246`. The last two pairs differ from `sin_cos` by the rounding
+    /// of the differences `θ2 − θ4`, `θ2 − θ4 − θ6` that the abbreviations are taken of, within
+    /// `ε(4 + |θ2| + |θ4| + |θ6|)` (absolute; test `joint_sin_cos_equals_libm`): what the
+    /// Slotine–Li kernel's joint rotations need (`c p1 + s p2`, entries of size 1).
+    pub fn joint_sin_cos(&self) -> [(f64, f64); 4] {
+        [
+            (self.s1, self.c1),
+            (self.s2, self.c2),
+            (
+                self.s2 * self.c24 - self.c2 * self.s24,
+                self.c2 * self.c24 + self.s2 * self.s24,
+            ),
+            (
+                self.s24 * self.c246 - self.c24 * self.s246,
+                self.c24 * self.c246 + self.s24 * self.s246,
+            ),
+        ]
+    }
 }
 
 /// The 7-vector θ1…θ7 of the reduced model's configuration `theta = [θ1, θ2, θ4, θ6]`.
@@ -192,6 +215,34 @@ mod tests {
 
     fn random_theta(s: &mut u64) -> Vector4<f64> {
         Vector4::from_fn(|_, _| lcg(s) * 2.0 * PI - PI)
+    }
+
+    /// `Trig::joint_sin_cos` against libm on 100,000 random configurations over several turns:
+    /// the first two pairs bit for bit, the derived ones within `ε(4 + |θ2| + |θ4| + |θ6|)`
+    /// (absolute), and within `8ε` on the joints' own range (|θ| ≤ π; 4.5ε measured).
+    #[test]
+    fn joint_sin_cos_equals_libm() {
+        let mut s = 0x5eed_u64;
+        let (mut worst, mut worst_pi) = (0.0f64, 0.0f64);
+        for k in 0..100_000 {
+            let turns = if k % 2 == 0 { 1.0 } else { 4.0 };
+            let th = Vector4::from_fn(|_, _| (lcg(&mut s) * 2.0 - 1.0) * turns * PI);
+            let got = Trig::new(&th).joint_sin_cos();
+            let scale = 4.0 + th[1].abs() + th[2].abs() + th[3].abs();
+            for i in 0..4 {
+                let want = th[i].sin_cos();
+                if i < 2 {
+                    assert_eq!(got[i], want);
+                }
+                let e = (got[i].0 - want.0).abs().max((got[i].1 - want.1).abs());
+                worst = worst.max(e / (scale * f64::EPSILON));
+                if turns == 1.0 {
+                    worst_pi = worst_pi.max(e / f64::EPSILON);
+                }
+            }
+        }
+        assert!(worst <= 1.0, "worst {worst} ε(4 + |θ|)");
+        assert!(worst_pi <= 8.0, "worst {worst_pi} ε on |θ| ≤ π");
     }
 
     #[test]

@@ -47,9 +47,9 @@ pub trait SlotineLiRegressor<const N: usize> {
         grad: &mut [f64],
     ) -> Result<()>;
 
-    /// [`SlotineLiRegressor::torque_and_gradient`] where `known[i]`, when given, is
-    /// `q[i].sin_cos()` (computed elsewhere in the same step), for an implementation that can
-    /// use it; the default ignores it.
+    /// [`SlotineLiRegressor::torque_and_gradient`] where `known[i]`, when given, is `q[i]`'s
+    /// sine and cosine to rounding (computed elsewhere in the same step), for an
+    /// implementation that can use it; the default ignores it.
     #[allow(clippy::too_many_arguments)]
     fn torque_and_gradient_with_sin_cos(
         &mut self,

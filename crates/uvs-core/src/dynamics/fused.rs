@@ -332,9 +332,10 @@ impl<const N: usize> SlotineLiKernel<N> {
     }
 
     /// [`SlotineLiKernel::torque_and_gradient`] with some `(sin q_i, cos q_i)` already known
-    /// (`known[i]`, which must be `q[i].sin_cos()`: e.g. Leite–Lizarralde §1.1's abbreviations
-    /// `s1, c1, s2, c2` of the same step), so that only the others are computed: the same
-    /// result, bit for bit.
+    /// (`known[i]`: `q[i]`'s sine and cosine to rounding, e.g. from Leite–Lizarralde §1.1's
+    /// abbreviations of the same step, [`crate::gen3::Trig::joint_sin_cos`]), so that only the
+    /// others are computed. With `known[i] = q[i].sin_cos()` exactly, the same result bit for
+    /// bit; within a few ulp, the result moves by as much relative to the joint rotations.
     #[allow(clippy::too_many_arguments)]
     pub fn torque_and_gradient_with_sin_cos(
         &self,

@@ -326,9 +326,9 @@ pub fn torque_law<const N: usize, R: SlotineLiRegressor<N>>(
 }
 
 /// [`torque_law`] (Leite–Lizarralde Table 1, `τ = Y_d â_d − K_D σ`, `Y_dᵀσ` into `grad`) with
-/// `known[i]`, when given, the `sin_cos` of `q[i]` already computed this step (§1.1's `s1, c1,
-/// s2, c2`), passed to [`SlotineLiRegressor::torque_and_gradient_with_sin_cos`]: the same
-/// result.
+/// `known[i]`, when given, the sine and cosine of `q[i]` already computed this step (from
+/// §1.1's abbreviations, [`crate::gen3::Trig::joint_sin_cos`]), passed to
+/// [`SlotineLiRegressor::torque_and_gradient_with_sin_cos`]: the same result to rounding.
 #[allow(clippy::too_many_arguments)]
 pub fn torque_law_with_sin_cos<const N: usize, R: SlotineLiRegressor<N>>(
     regressor: &mut R,

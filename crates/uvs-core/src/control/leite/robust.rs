@@ -407,6 +407,11 @@ pub fn relative_adaptation_gains(
 /// threshold and 0 above. Undamped, `J_s^† D = Ĵ_v^†` (row scaling does not change the right
 /// inverse of a full-rank matrix). Returns `(J_s^† D, J_s^† J_s, λ²)`, or `None` when the
 /// Jacobian is not finite or zero.
+///
+/// The eigenvalues are computed only when needed: when `J_s J_sᵀ − ε_rel²‖J_s J_sᵀ‖_F I` is
+/// certainly positive definite ([`min_eigenvalue_at_least`]), `σ_min ≥ ε_rel σ_max` and λ² = 0
+/// without them. A floor of `10⁻¹²‖J_s J_sᵀ‖_F` on the diagonal keeps the inverse defined at an
+/// exact singularity.
 pub fn scaled_damped_pinv(
     j_v: &Matrix3x4<f64>,
     a_v: f64,
@@ -434,28 +439,42 @@ fn scaled_damped_pinv_with(
         js[(2, c)] *= d[2];
     }
     let jjt: Matrix3<f64> = js * js.transpose();
-    let eig = if allow_jacobi {
-        symmetric_eigenvalues_3x3(&jjt)
-    } else {
-        let e = jjt.symmetric_eigenvalues();
-        [e[0], e[1], e[2]]
-    };
-    if !eig.iter().all(|v| v.is_finite()) {
+    if jjt.iter().any(|v| !v.is_finite()) {
         return None;
     }
-    let smax2 = eig[0].max(eig[1]).max(eig[2]);
-    if smax2 <= 0.0 {
+    // ‖J_s J_sᵀ‖_F bounds σ_max² from above (σ_max² ≤ ‖·‖_F ≤ √3 σ_max²).
+    let fro = jjt.norm();
+    if fro <= 0.0 {
         return None;
     }
-    let smin2 = eig[0].min(eig[1]).min(eig[2]).max(0.0);
-    let ratio = (smin2 / smax2).sqrt();
-    let lambda2 = if ratio >= eps_rel {
+    let certified = min_eigenvalue_at_least(&jjt, (eps_rel * eps_rel + 32.0 * f64::EPSILON) * fro);
+    let lambda2 = if allow_jacobi && certified {
+        // σ_min² ≥ ε_rel² ‖·‖_F ≥ ε_rel² σ_max²: not damped, no eigenvalues needed.
         0.0
     } else {
-        lambda_rel * lambda_rel * smax2 * (1.0 - (ratio / eps_rel).powi(2))
+        let eig = if allow_jacobi {
+            symmetric_eigenvalues_3x3(&jjt)
+        } else {
+            let e = jjt.symmetric_eigenvalues();
+            [e[0], e[1], e[2]]
+        };
+        if !eig.iter().all(|v| v.is_finite()) {
+            return None;
+        }
+        let smax2 = eig[0].max(eig[1]).max(eig[2]);
+        if smax2 <= 0.0 {
+            return None;
+        }
+        let smin2 = eig[0].min(eig[1]).min(eig[2]).max(0.0);
+        let ratio = (smin2 / smax2).sqrt();
+        if ratio >= eps_rel {
+            0.0
+        } else {
+            lambda_rel * lambda_rel * smax2 * (1.0 - (ratio / eps_rel).powi(2))
+        }
     };
-    // A floor relative to σ_max keeps the inverse defined at an exact singularity.
-    let reg = jjt + Matrix3::identity() * (lambda2 + 1e-12 * smax2);
+    // The floor is relative to ‖J_s J_sᵀ‖_F (within √3 of σ_max²).
+    let reg = jjt + Matrix3::identity() * (lambda2 + 1e-12 * fro);
     let inv = reg.try_inverse()?;
     let pinv_s = js.transpose() * inv;
     let proj = pinv_s * js;
@@ -474,6 +493,21 @@ fn scaled_damped_pinv_with(
         }
     }
     Some((out, proj, lambda2))
+}
+
+/// Whether `a − cI` (`a` symmetric 3×3) has positive LDLᵀ pivots, i.e. is positive definite:
+/// the smallest eigenvalue of `a` exceeds `c`. The pivots carry rounding of a few `ε‖a‖`, so a
+/// caller that needs a certain bound adds that margin to `c` ([`scaled_damped_pinv`] adds
+/// `32ε‖a‖_F`). Two divisions, no square root, no eigenvalues.
+fn min_eigenvalue_at_least(a: &Matrix3<f64>, c: f64) -> bool {
+    // `x > 0.0` is false for NaN too: a non-finite pivot is never certified.
+    let d0 = a[(0, 0)] - c;
+    let (a10, a20) = (a[(1, 0)], a[(2, 0)]);
+    let (l10, l20) = (a10 / d0, a20 / d0);
+    let d1 = a[(1, 1)] - c - l10 * a10;
+    let a21 = a[(2, 1)] - l20 * a10;
+    let d2 = a[(2, 2)] - c - l20 * a20 - a21 * a21 / d1;
+    d0 > 0.0 && d1 > 0.0 && d2 > 0.0
 }
 
 /// The eigenvalues (unordered) of a symmetric 3×3 matrix by cyclic Jacobi rotations
@@ -1210,13 +1244,8 @@ impl<R: SlotineLiRegressor<4>> LeiteController<R> {
             tau: g.ref_filter_tau,
         }
         .references(&st.u, &st.dq_r, &prev_u, dt);
-        // §1.1's s1, c1, s2, c2 are the sin/cos of θ1, θ2: the torque law does not recompute them.
-        let known = [
-            Some((trig.s1, trig.c1)),
-            Some((trig.s2, trig.c2)),
-            None,
-            None,
-        ];
+        // The joint angles' sin/cos from §1.1's abbreviations: the torque law computes none.
+        let known = trig.joint_sin_cos().map(Some);
         let mut tau = match torque_law_with_sin_cos(
             &mut self.regressor,
             &known,
@@ -1302,6 +1331,64 @@ pub(super) mod tests {
         pub(in crate::control::leite) fn range(&mut self, lo: f64, hi: f64) -> f64 {
             lo + (hi - lo) * self.next()
         }
+    }
+
+    /// R3's certificate: `min_eigenvalue_at_least(a, c)` with the margin `32ε‖a‖_F` is never
+    /// true when nalgebra's smallest eigenvalue is below `c`, and is true whenever that
+    /// eigenvalue exceeds `c` by more than `10⁻¹⁰‖a‖_F` (so the fast path is taken when it can
+    /// be). Random Gram matrices, ill scaled over 6 decades, near rank 2 and rank 2, and `c`
+    /// drawn around the true smallest eigenvalue.
+    #[test]
+    fn eigenvalue_certificate_is_sound_and_tight() {
+        let mut rng = Lcg(0x9e37_79b9_7f4a_7c15);
+        let (mut certified, mut refused) = (0, 0);
+        for trial in 0..20_000 {
+            let mut j = Matrix3x4::from_fn(|_, _| rng.range(-1.0, 1.0));
+            if trial % 3 == 1 {
+                for r in 0..3 {
+                    let sr = 10f64.powf(rng.range(-3.0, 3.0));
+                    for c in 0..4 {
+                        j[(r, c)] *= sr;
+                    }
+                }
+            }
+            if trial % 5 == 2 {
+                let eps = 10f64.powf(rng.range(-9.0, -1.0));
+                let r = j.row(0) * 2.0 + j.row(2) * eps;
+                j.set_row(1, &r);
+            }
+            let a: Matrix3<f64> = j * j.transpose();
+            let fro = a.norm();
+            let e = a.symmetric_eigenvalues();
+            let lmin = e[0].min(e[1]).min(e[2]);
+            // c around the smallest eigenvalue, relative to the scale.
+            let c = (lmin + fro * rng.range(-1e-3, 1e-3)).max(0.0);
+            let margin = 32.0 * f64::EPSILON * fro;
+            let ok = min_eigenvalue_at_least(&a, c + margin);
+            if ok {
+                certified += 1;
+                assert!(
+                    lmin >= c,
+                    "certified {lmin:e} >= {c:e} wrongly (trial {trial})"
+                );
+            } else {
+                refused += 1;
+                assert!(
+                    lmin <= c + margin + 1e-10 * fro,
+                    "refused {lmin:e} >= {c:e} + margin (trial {trial})"
+                );
+            }
+        }
+        assert!(
+            certified > 5000 && refused > 5000,
+            "{certified} / {refused}"
+        );
+        // Non-finite or zero input is never certified.
+        assert!(!min_eigenvalue_at_least(
+            &Matrix3::from_element(f64::NAN),
+            0.0
+        ));
+        assert!(!min_eigenvalue_at_least(&Matrix3::zeros(), 0.0));
     }
 
     /// R3's Jacobi eigenvalues against nalgebra's iteration on the same `J_s J_sᵀ`: eigenvalues
