@@ -83,10 +83,15 @@ pub struct Trig {
 impl Trig {
     /// Leite–Lizarralde §1.1, the abbreviations.
     pub fn new(theta: &Vector4<f64>) -> Self {
-        let (s1, c1) = theta[0].sin_cos();
-        let (s2, c2) = theta[1].sin_cos();
-        let (s24, c24) = (theta[1] - theta[2]).sin_cos();
-        let (s246, c246) = (theta[1] - theta[2] - theta[3]).sin_cos();
+        let x = [
+            theta[0],
+            theta[1],
+            theta[1] - theta[2],
+            theta[1] - theta[2] - theta[3],
+        ];
+        let (s, c) = crate::sincos::sin_cos4(x);
+        let [s1, s2, s24, s246] = s;
+        let [c1, c2, c24, c246] = c;
         Trig {
             s1,
             c1,
@@ -218,7 +223,7 @@ mod tests {
     }
 
     /// `Trig::joint_sin_cos` against libm on 100,000 random configurations over several turns:
-    /// the first two pairs bit for bit, the derived ones within `ε(4 + |θ2| + |θ4| + |θ6|)`
+    /// the first two pairs are [`crate::sincos::sin_cos4`]'s, the derived ones within `ε(4 + |θ2| + |θ4| + |θ6|)`
     /// (absolute), and within `8ε` on the joints' own range (|θ| ≤ π; 4.5ε measured).
     #[test]
     fn joint_sin_cos_equals_libm() {
@@ -229,10 +234,11 @@ mod tests {
             let th = Vector4::from_fn(|_, _| (lcg(&mut s) * 2.0 - 1.0) * turns * PI);
             let got = Trig::new(&th).joint_sin_cos();
             let scale = 4.0 + th[1].abs() + th[2].abs() + th[3].abs();
+            let (s4, c4) = crate::sincos::sin_cos4([th[0], th[1], 0.0, 0.0]);
             for i in 0..4 {
                 let want = th[i].sin_cos();
                 if i < 2 {
-                    assert_eq!(got[i], want);
+                    assert_eq!(got[i], (s4[i], c4[i]));
                 }
                 let e = (got[i].0 - want.0).abs().max((got[i].1 - want.1).abs());
                 worst = worst.max(e / (scale * f64::EPSILON));

@@ -25,6 +25,7 @@ pub mod gen3;
 pub mod identify;
 pub mod leite;
 pub mod sim;
+pub mod sincos;
 pub mod wang_liu;
 
 pub use error::{Result, UvsError};

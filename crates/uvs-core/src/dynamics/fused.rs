@@ -241,14 +241,11 @@ fn inertia_mul(p: &[f64; 10], u: &S6) -> S6 {
     }
 }
 
-/// Whether every entry is finite (one pass, no early exit: `x·0` is `NaN` for `±∞`/`NaN`).
+/// Whether every entry is finite (one pass, no early exit and no chain of dependent
+/// floating-point adds: the entries' `is_finite` are and-ed, which vectorises).
 #[inline(always)]
 fn all_finite(xs: &[f64]) -> bool {
-    let mut acc = 0.0;
-    for x in xs {
-        acc += x * 0.0;
-    }
-    acc == 0.0
+    xs.iter().fold(true, |ok, x| ok & x.is_finite())
 }
 
 impl<const N: usize> SlotineLiKernel<N> {

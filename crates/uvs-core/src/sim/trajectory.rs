@@ -20,8 +20,8 @@ impl Translation {
     /// `(p_vd, ṗ_vd)` at time `t`.
     pub fn at(&self, t: f64) -> (Vector3<f64>, Vector3<f64>) {
         let w = 2.0 * PI / self.period_s;
-        let (s, c) = (w * t).sin_cos();
-        let (s2, c2) = (0.5 * w * t).sin_cos();
+        let (s, c) = crate::sincos::sin_cos(w * t);
+        let (s2, c2) = crate::sincos::sin_cos(0.5 * w * t);
         let p = Vector3::new(
             self.center.x + self.amplitude.x * s,
             self.center.y + self.amplitude.y * (1.0 - c),
@@ -48,7 +48,7 @@ pub struct Circle {
 impl Circle {
     /// `(y_d, ẏ_d)` at time `t`.
     pub fn at(&self, t: f64) -> (Vector2<f64>, Vector2<f64>) {
-        let (s, c) = (self.omega * t).sin_cos();
+        let (s, c) = crate::sincos::sin_cos(self.omega * t);
         (
             Vector2::new(
                 self.radius * s + self.center.x,

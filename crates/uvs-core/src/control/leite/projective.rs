@@ -283,15 +283,21 @@ impl PositionFilter {
             return false;
         }
         let mut step = ProjParams::zeros();
+        // `(R + P_k)⁻¹φ`, once per distinct prior column (the N_x and N_y columns share theirs):
+        // the same arithmetic as one factorisation per column.
+        let mut gain = Phi::zeros();
         for k in 0..3 {
-            let mut m = r_new;
-            for j in 0..N_PHI {
-                m[(j, j)] += self.prior[(j, k)];
+            if k == 0 || self.prior.column(k) != self.prior.column(k - 1) {
+                let mut m = r_new;
+                for j in 0..N_PHI {
+                    m[(j, j)] += self.prior[(j, k)];
+                }
+                let Some(chol) = nalgebra::linalg::Cholesky::new(m) else {
+                    return false;
+                };
+                gain = chol.solve(phi);
             }
-            let Some(chol) = nalgebra::linalg::Cholesky::new(m) else {
-                return false;
-            };
-            let h = chol.solve(phi) * e[k];
+            let h = gain * e[k];
             if !h.iter().all(|v| v.is_finite()) {
                 return false;
             }
@@ -465,6 +471,58 @@ mod tests {
                 if !noisy {
                     assert!(v1 <= v0 * (1.0 + 1e-9) + 1e-15, "V rose: {v0} -> {v1}");
                 }
+            }
+        }
+    }
+
+    /// The update with one factorisation per distinct prior column equals one factorisation
+    /// per column bit for bit: the filter's own prior (N_x, N_y share a column) and priors whose
+    /// three columns all differ.
+    #[test]
+    fn filter_update_shares_a_factorisation_only_between_equal_prior_columns() {
+        let mut rng = Lcg(29);
+        for case in 0..40 {
+            let mut est = ProjParams::from_fn(|_, _| rng.range(-1.0, 1.0));
+            let mut f = PositionFilter::default();
+            let g = FilterGains {
+                memory_s: rng.range(0.5, 20.0),
+                prior_frames: rng.range(1.0, 30.0),
+                offset_prior_ratio: rng.range(1e-3, 1.0),
+                tilt_prior_frames: rng.range(0.1, 30.0),
+            };
+            let mut t = 0.0;
+            for k in 0..12 {
+                let phi = regressor_phi(&Trig::new(&random_theta(&mut rng)));
+                let y = Vector3::from_fn(|_, _| rng.range(-1.0, 1.0));
+                t += rng.range(0.01, 0.2);
+                if k == 0 {
+                    assert!(f.update(&mut est, &phi, &y, t, &g));
+                    assert_eq!(f.prior.column(0), f.prior.column(1));
+                    if case % 2 == 1 {
+                        // Three different prior columns.
+                        for j in 0..N_PHI {
+                            f.prior[(j, 1)] *= 1.5;
+                        }
+                    }
+                    continue;
+                }
+                // Reference: the update with one factorisation per column.
+                let lam = (-(t - f.t_last) / g.memory_s).exp();
+                let r_new = f.r_mat * lam + phi * phi.transpose();
+                let e = est.transpose() * phi - y;
+                let mut want = est;
+                for c in 0..3 {
+                    let mut m = r_new;
+                    for j in 0..N_PHI {
+                        m[(j, j)] += f.prior[(j, c)];
+                    }
+                    let h = m.cholesky().unwrap().solve(&phi) * e[c];
+                    for j in 0..N_PHI {
+                        want[(j, c)] -= h[j];
+                    }
+                }
+                assert!(f.update(&mut est, &phi, &y, t, &g));
+                assert_eq!(est, want, "case {case} frame {k}");
             }
         }
     }
