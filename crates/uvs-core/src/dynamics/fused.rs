@@ -353,7 +353,7 @@ impl<const N: usize> SlotineLiKernel<N> {
         for i in 0..N {
             let (s, c) = match known[i] {
                 Some(k) => k,
-                None => q[i].sin_cos(),
+                None => crate::sincos::sin_cos(q[i]),
             };
             sc[i] = [s, c];
         }
@@ -371,7 +371,7 @@ impl<const N: usize> SlotineLiKernel<N> {
                 }
                 r
             };
-            self.passes::<true>(rotation, dq, dq_r, ddq_r, params, sigma, tau, grad);
+            self.run::<true>(rotation, dq, dq_r, ddq_r, params, sigma, tau, grad);
         } else {
             let rotation = |i: usize| {
                 let j = &self.joints[i];
@@ -384,7 +384,7 @@ impl<const N: usize> SlotineLiKernel<N> {
                 }
                 r
             };
-            self.passes::<false>(rotation, dq, dq_r, ddq_r, params, sigma, tau, grad);
+            self.run::<false>(rotation, dq, dq_r, ddq_r, params, sigma, tau, grad);
         }
         Ok(())
     }
@@ -416,21 +416,51 @@ impl<const N: usize> SlotineLiKernel<N> {
         })?;
         let rotation = |i: usize| m3(&rot[i].r);
         if self.z_axes {
-            self.passes::<true>(rotation, dq, dq_r, ddq_r, params, sigma, tau, grad);
+            self.run::<true>(rotation, dq, dq_r, ddq_r, params, sigma, tau, grad);
         } else {
-            self.passes::<false>(rotation, dq, dq_r, ddq_r, params, sigma, tau, grad);
+            self.run::<false>(rotation, dq, dq_r, ddq_r, params, sigma, tau, grad);
         }
         Ok(())
+    }
+
+    /// Whether `σ = q̇ − q̇_r` exactly (as the Slotine–Li laws form it): then `w_i = v_i − v_{r,i}`
+    /// (the velocity recursion is linear in the joint rates), which the passes use instead of
+    /// a fourth forward recursion ([`SlotineLiKernel::passes`], `W`).
+    pub fn sigma_is_velocity_error(dq: &[f64; N], dq_r: &[f64; N], sigma: &[f64; N]) -> bool {
+        (0..N).fold(true, |ok, i| ok & (sigma[i] == dq[i] - dq_r[i]))
+    }
+
+    /// [`SlotineLiKernel::passes`] with `W` chosen by [`SlotineLiKernel::sigma_is_velocity_error`].
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    fn run<const Z: bool>(
+        &self,
+        rotation: impl Fn(usize) -> M3,
+        dq: &[f64; N],
+        dq_r: &[f64; N],
+        ddq_r: &[f64; N],
+        params: &[f64],
+        sigma: &[f64; N],
+        tau: &mut [f64; N],
+        grad: &mut [f64],
+    ) {
+        if Self::sigma_is_velocity_error(dq, dq_r, sigma) {
+            self.passes::<Z, true>(rotation, dq, dq_r, ddq_r, params, sigma, tau, grad);
+        } else {
+            self.passes::<Z, false>(rotation, dq, dq_r, ddq_r, params, sigma, tau, grad);
+        }
     }
 
     /// The three passes of [`SlotineLiKernel::torque_and_gradient`] (inputs checked), body i's
     /// rotation in its parent given by `rotation(i)`. `Z` (every axis `±z`, the field `z_axes`):
     /// `S q̇ = [0, 0, a_z q̇; 0]`, so the joint terms touch the third angular component only and
     /// `v_r × S q̇` is `[v_{r,y}, −v_{r,x}, 0] a_z q̇` — the general expressions with their zero
-    /// products left out (the same values, up to the sign of a zero).
+    /// products left out (the same values, up to the sign of a zero). `W` (`σ = q̇ − q̇_r`):
+    /// `w_i = v_i − v_{r,i}` per body instead of its own recursion, the same vector to rounding
+    /// (a few `ε(|v_i| + |v_{r,i}|)`; tests against the recursion).
     #[allow(clippy::too_many_arguments)]
     #[inline(always)]
-    fn passes<const Z: bool>(
+    fn passes<const Z: bool, const W: bool>(
         &self,
         rotation: impl Fn(usize) -> M3,
         dq: &[f64; N],
@@ -467,14 +497,18 @@ impl<const N: usize> SlotineLiKernel<N> {
                 v = motion_to_child(&r, &j.p, &v);
                 vr = motion_to_child(&r, &j.p, &vr);
                 ar = motion_to_child(&r, &j.p, &ar);
-                w = motion_to_child(&r, &j.p, &w);
+                if !W {
+                    w = motion_to_child(&r, &j.p, &w);
+                }
             }
             if Z {
                 let az = ax[2];
                 let qz = vj[2];
                 v.a[2] += qz;
                 vr.a[2] += az * dq_r[i];
-                w.a[2] += az * sigma[i];
+                if !W {
+                    w.a[2] += az * sigma[i];
+                }
                 ar.a[0] += vr.a[1] * qz;
                 ar.a[1] -= vr.a[0] * qz;
                 ar.a[2] += az * ddq_r[i];
@@ -483,7 +517,9 @@ impl<const N: usize> SlotineLiKernel<N> {
             } else {
                 v.a = add(&v.a, &vj);
                 vr.a = add(&vr.a, &scale(ax, dq_r[i]));
-                w.a = add(&w.a, &scale(ax, sigma[i]));
+                if !W {
+                    w.a = add(&w.a, &scale(ax, sigma[i]));
+                }
                 // a_r += S q̈_r + v_r × (S q̇)   (S q̇ = [a q̇; 0])
                 ar.a = add(&add(&ar.a, &scale(ax, ddq_r[i])), &cross(&vr.a, &vj));
                 ar.l = add(&ar.l, &cross(&vr.l, &vj));
@@ -492,7 +528,9 @@ impl<const N: usize> SlotineLiKernel<N> {
             sv.set(i, &v);
             svr.set(i, &vr);
             sar.set(i, &ar);
-            sw.set(i, &w);
+            if !W {
+                sw.set(i, &w);
+            }
         }
         // 2. Every body's own terms (independent across bodies: one loop, vectorised across
         // them): the body force and body i's block of Yᵀσ.
@@ -505,7 +543,15 @@ impl<const N: usize> SlotineLiKernel<N> {
         let mut sf = Soa6::<N>::ZERO;
         let mut gm = [[0.0; N]; 10];
         for i in 0..N {
-            let (v, vr, ar, w) = (sv.get(i), svr.get(i), sar.get(i), sw.get(i));
+            let (v, vr, ar) = (sv.get(i), svr.get(i), sar.get(i));
+            let w = if W {
+                S6 {
+                    a: sub(&v.a, &vr.a),
+                    l: sub(&v.l, &vr.l),
+                }
+            } else {
+                sw.get(i)
+            };
             let mut p = [0.0; 10];
             for k in 0..10 {
                 p[k] = pm[k][i];
@@ -557,6 +603,50 @@ impl<const N: usize> SlotineLiKernel<N> {
                 a: add(&mul(r, &f.a), &cross(&self.joints[i].p, &rf)),
                 l: rf,
             };
+        }
+    }
+
+    /// [`SlotineLiKernel::torque_and_gradient`] with the `W` choice of
+    /// [`SlotineLiKernel::passes`] forced (`w_from_v`; with `true`, `sigma` must be `dq − dq_r`):
+    /// the tests compare the two.
+    #[cfg(test)]
+    #[allow(clippy::too_many_arguments)]
+    pub(crate) fn torque_and_gradient_forced_w(
+        &self,
+        w_from_v: bool,
+        q: &[f64; N],
+        dq: &[f64; N],
+        dq_r: &[f64; N],
+        ddq_r: &[f64; N],
+        params: &[f64],
+        sigma: &[f64; N],
+        tau: &mut [f64; N],
+        grad: &mut [f64],
+    ) {
+        let rotation = |i: usize| {
+            let j = &self.joints[i];
+            let (s, c) = crate::sincos::sin_cos(q[i]);
+            let mut r = [[0.0; 3]; 3];
+            for a in 0..3 {
+                for b in 0..3 {
+                    r[a][b] = j.p0[a][b] + c * j.p1[a][b] + s * j.p2[a][b];
+                }
+            }
+            r
+        };
+        match (self.z_axes, w_from_v) {
+            (true, true) => {
+                self.passes::<true, true>(rotation, dq, dq_r, ddq_r, params, sigma, tau, grad)
+            }
+            (true, false) => {
+                self.passes::<true, false>(rotation, dq, dq_r, ddq_r, params, sigma, tau, grad)
+            }
+            (false, true) => {
+                self.passes::<false, true>(rotation, dq, dq_r, ddq_r, params, sigma, tau, grad)
+            }
+            (false, false) => {
+                self.passes::<false, false>(rotation, dq, dq_r, ddq_r, params, sigma, tau, grad)
+            }
         }
     }
 

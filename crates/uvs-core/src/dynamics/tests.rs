@@ -1089,7 +1089,7 @@ fn kernel_against_references<const N: usize>(model: &Model, rng: &mut Rng, draws
         // gives them): bit for bit the same.
         for mask in 0..=N {
             let known: [Option<(f64, f64)>; N] = std::array::from_fn(|i| {
-                (i == mask || (mask == N && i < 2)).then(|| th[i].sin_cos())
+                (i == mask || (mask == N && i < 2)).then(|| crate::sincos::sin_cos(th[i]))
             });
             let (mut tau_k, mut grad_k) = ([0.0; N], vec![0.0; 10 * N]);
             kernel
@@ -1188,6 +1188,57 @@ fn slotine_li_kernel_equals_the_fused_pass_and_the_explicit_regressor() {
         });
     }
     eprintln!("SlotineLiKernel: worst relative error {worst:e}");
+}
+
+/// With `σ = q̇ − q̇_r` (as the Slotine–Li laws form it) the kernel takes `w_i = v_i − v_{r,i}`
+/// instead of the fourth forward recursion: the same `τ` bit for bit (w does not enter it) and
+/// the same `Yᵀσ` to ≤ 1e-12 relative, on the Gen3 chains (±z path) and the oblique arm
+/// (general path); `sigma_is_velocity_error` picks the path only for that σ.
+#[test]
+fn slotine_li_kernel_takes_w_from_the_velocities_only_for_the_velocity_error() {
+    let mut rng = Rng(0x0770_fa11_5eed);
+    let sign = [1.0, -1.0, 1.0, -1.0];
+    for model in [gen3_reduced(GEN3), oblique()] {
+        let kernel = SlotineLiKernel::<4>::new(&model, &sign).unwrap();
+        let p = model.parameters().to_vec();
+        let mut worst = 0.0f64;
+        for _ in 0..200 {
+            let v = |r: &mut Rng, s: f64| -> [f64; 4] { r.vec(4, s).try_into().unwrap() };
+            let (q, dq, dqr, ddqr) = (
+                v(&mut rng, 3.0),
+                v(&mut rng, 2.0),
+                v(&mut rng, 2.0),
+                v(&mut rng, 4.0),
+            );
+            let sig: [f64; 4] = std::array::from_fn(|i| dq[i] - dqr[i]);
+            assert!(SlotineLiKernel::<4>::sigma_is_velocity_error(
+                &dq, &dqr, &sig
+            ));
+            let mut other = sig;
+            other[3] = f64::from_bits(other[3].to_bits() + 1);
+            assert!(!SlotineLiKernel::<4>::sigma_is_velocity_error(
+                &dq, &dqr, &other
+            ));
+            let (mut t1, mut g1) = ([0.0; 4], vec![0.0; 40]);
+            let (mut t0, mut g0) = ([0.0; 4], vec![0.0; 40]);
+            kernel.torque_and_gradient_forced_w(
+                true, &q, &dq, &dqr, &ddqr, &p, &sig, &mut t1, &mut g1,
+            );
+            kernel.torque_and_gradient_forced_w(
+                false, &q, &dq, &dqr, &ddqr, &p, &sig, &mut t0, &mut g0,
+            );
+            assert_eq!(t1, t0);
+            worst = worst.max(rel_err(&g1, &g0));
+            // The public entry takes the W path here: its result is the forced one.
+            let (mut t, mut g) = ([0.0; 4], vec![0.0; 40]);
+            kernel
+                .torque_and_gradient(&q, &dq, &dqr, &ddqr, &p, &sig, &mut t, &mut g)
+                .unwrap();
+            assert_eq!((t, &g), (t1, &g1));
+        }
+        eprintln!("w from v: worst relative {worst:e}");
+        assert!(worst <= 1e-12, "{worst:e}");
+    }
 }
 
 /// The kernel refuses what the slice-based pass refuses, with the same error, and writes

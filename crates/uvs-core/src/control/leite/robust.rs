@@ -834,20 +834,22 @@ pub fn joint_limit_velocity(
 /// R10: how deep the deepest joint is inside its limit margin, in `[0, 1]` (0 outside every
 /// margin, 1 at a limit): the weight `(1 − act)²` of the pitch task.
 pub fn limit_activation(theta: &Vector4<f64>, limits: &[[f64; 2]; 4], margin: f64) -> f64 {
-    if margin.is_nan() || margin <= 0.0 {
+    if !margin.is_finite() || margin <= 0.0 {
         return 0.0;
     }
-    let mut a: f64 = 0.0;
+    // The deepest penetration first, divided once: division by `margin > 0` is monotonic and
+    // correctly rounded, so max(x_i / m) = max(x_i) / m exactly.
+    let mut x = f64::NEG_INFINITY;
     for i in 0..4 {
         let [lo, hi] = limits[i];
         if lo.is_finite() {
-            a = a.max((lo + margin - theta[i]) / margin);
+            x = x.max(lo + margin - theta[i]);
         }
         if hi.is_finite() {
-            a = a.max((theta[i] - (hi - margin)) / margin);
+            x = x.max(theta[i] - (hi - margin));
         }
     }
-    a.clamp(0.0, 1.0)
+    (x / margin).clamp(0.0, 1.0)
 }
 
 /// History of the joint angles for [`predict_features`] (fixed size, allocation-free).
@@ -1793,6 +1795,47 @@ pub(super) mod tests {
         assert_eq!(scale_from_motion(f64::INFINITY, 3.0, 4, 0.0), None);
         assert_eq!(scale_from_motion(6.0, f64::INFINITY, 4, 0.0), None);
         assert_eq!(scale_from_motion(f64::NAN, 3.0, 4, 0.0), None);
+    }
+
+    /// R10's activation equals the maximum of the per-limit relative penetrations
+    /// `(lo + d − θ)/d`, `(θ − hi + d)/d` clamped to [0, 1], bit for bit (random angles, limits
+    /// with some infinite, margins from 1e-3 to 1 rad), and is 0 for a margin that is not
+    /// positive and finite.
+    #[test]
+    fn limit_activation_is_the_deepest_relative_penetration() {
+        let mut rng = Lcg(0x11a);
+        for k in 0..20_000 {
+            let theta = Vector4::from_fn(|_, _| rng.range(-3.5, 3.5));
+            let mut limits = [[0.0; 2]; 4];
+            for (i, l) in limits.iter_mut().enumerate() {
+                let lo = rng.range(-3.0, -0.5);
+                let hi = rng.range(0.5, 3.0);
+                *l = match (k + i) % 4 {
+                    0 => [f64::NEG_INFINITY, hi],
+                    1 => [lo, f64::INFINITY],
+                    2 => [f64::NEG_INFINITY, f64::INFINITY],
+                    _ => [lo, hi],
+                };
+            }
+            let margin = 10f64.powf(rng.range(-3.0, 0.0));
+            let mut want: f64 = 0.0;
+            for i in 0..4 {
+                let [lo, hi] = limits[i];
+                if lo.is_finite() {
+                    want = want.max((lo + margin - theta[i]) / margin);
+                }
+                if hi.is_finite() {
+                    want = want.max((theta[i] - (hi - margin)) / margin);
+                }
+            }
+            let want = want.clamp(0.0, 1.0);
+            assert_eq!(limit_activation(&theta, &limits, margin), want, "case {k}");
+        }
+        let (th, lim) = (Vector4::repeat(2.9), [[-3.0, 3.0]; 4]);
+        assert!(limit_activation(&th, &lim, 0.5) > 0.0);
+        for m in [0.0, -0.1, f64::NAN, f64::INFINITY] {
+            assert_eq!(limit_activation(&th, &lim, m), 0.0);
+        }
     }
 
     #[test]
