@@ -340,7 +340,7 @@ pub fn link_points_jacobians<const C: usize>(
     for ((p, x), jac) in points.iter().zip(x_out.iter_mut()).zip(j_out.iter_mut()) {
         let pw = pose.apply_point(&Vector3::new(p[0], p[1], p[2]));
         *x = pw;
-        jac.fill(0.0);
+        jac.as_mut_slice().fill(0.0);
         for j in 0..n {
             if matches!(last, Some(b) if j <= b) {
                 let col = axes[j].cross(&(pw - data.xworld[j].p));

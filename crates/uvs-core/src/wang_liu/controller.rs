@@ -245,7 +245,7 @@ impl InformationFilter {
             }
             self.chol = nalgebra::linalg::Cholesky::new(m0);
         }
-        if !(q.is_finite() && q > d2 && h.iter().all(|v| v.is_finite())) {
+        if !(q.is_finite() && q > d2 && h.as_slice().iter().all(|v| v.is_finite())) {
             self.skipped += 1;
             return None;
         }
@@ -655,10 +655,10 @@ pub fn nominal_references_floored(
 ) -> Result<bool> {
     let (k, n) = (dims.k(), dims.n());
     let mut floored = false;
-    d.qdot.fill(0.0);
+    d.qdot.as_mut_slice().fill(0.0);
     d.qdot.as_mut_slice()[..n].copy_from_slice(&inp.qdot[..n]);
-    d.z_r.fill(0.0);
-    d.h_hat.fill(0.0);
+    d.z_r.as_mut_slice().fill(0.0);
+    d.h_hat.as_mut_slice().fill(0.0);
     for i in 0..k {
         let mut cz = depth(th, m34, &inp.x[i]);
         if depth_floor > 0.0 && (cz.is_nan() || cz < depth_floor) {
@@ -964,7 +964,9 @@ impl WangLiu {
         let sq2 = d.r.s_q.norm_squared();
         d.theta_rate = adaptive_rate(&g.gamma, &g.b2, &y_h, &l_t_sq, &w_b1_e, sq2, &d.grad_u);
         let next = th + d.theta_rate * dt;
-        if next.iter().any(|v| !v.is_finite()) || qddot_r.iter().any(|v| !v.is_finite()) {
+        if next.as_slice().iter().any(|v| !v.is_finite())
+            || qddot_r.as_slice().iter().any(|v| !v.is_finite())
+        {
             return Err(UvsError::NonFinite { arg: "theta_hat" });
         }
         d.qddot_r = qddot_r;
@@ -1104,9 +1106,9 @@ impl WangLiu {
             }
         }
         let next = th + d.theta_rate * dt;
-        let ok = next.iter().all(|v| v.is_finite())
-            && qddot_r.iter().all(|v| v.is_finite())
-            && d.tau_img.iter().all(|v| v.is_finite());
+        let ok = next.as_slice().iter().all(|v| v.is_finite())
+            && qddot_r.as_slice().iter().all(|v| v.is_finite())
+            && d.tau_img.as_slice().iter().all(|v| v.is_finite());
         if !ok {
             d.theta_rate.fill(0.0);
             d.tau_img.fill(0.0);

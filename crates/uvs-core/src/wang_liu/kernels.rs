@@ -111,7 +111,7 @@ pub fn combined_matrix_q(
 ) -> Result<()> {
     check_len("y", dims.k(), y.len())?;
     check_len("jacobians", dims.k(), jac.len())?;
-    q.fill(0.0);
+    q.as_mut_slice().fill(0.0);
     // The rows of A (eq. (5), as `interaction_matrix`) against J_i's columns, column by column
     // of the column-major storage (the same arithmetic, in the same order; A's fourth column
     // meets the zero row of `[J_i; 0]`).
@@ -259,7 +259,7 @@ pub fn stacked_bracket_regressor(
     check_len("jacobians", dims.k(), jac.len())?;
     check_len("y", dims.k(), y.len())?;
     check_len("w", dims.k(), w.len())?;
-    g.fill(0.0);
+    g.as_mut_slice().fill(0.0);
     for i in 0..dims.k() {
         let xdot = jac[i] * qdot;
         let gi = bracket_regressor(&xdot, &x[i], &y[i], &w[i]);

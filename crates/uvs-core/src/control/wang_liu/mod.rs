@@ -410,8 +410,8 @@ impl WangLiuController {
                 &mut f_phi.as_mut_slice()[..n],
                 &mut self.grad,
             )?;
-            let finite =
-                f_phi.iter().all(|v| v.is_finite()) && self.grad.iter().all(|v| v.is_finite());
+            let finite = f_phi.as_slice().iter().all(|v| v.is_finite())
+                && self.grad.iter().all(|v| v.is_finite());
             if !finite && self.gate.is_some() {
                 // Robust law: a non-finite dynamics term is dropped for this period (image
                 // feedback and damping only) and φ̂ is not updated.
@@ -452,7 +452,7 @@ impl WangLiuController {
                 tau[j] = f_phi[j] - self.k1[j] * (dq[j] + self.hold_gain * (q[j] - self.q_hold[j]));
             }
         }
-        if tau.iter().any(|v| !v.is_finite()) {
+        if tau.as_slice().iter().any(|v| !v.is_finite()) {
             return Err(UvsError::Singular {
                 what: "Wang-Liu torque is not finite",
             });
