@@ -4,7 +4,7 @@
 // Index loops over the parallel per-body arrays of Model and Data read better than zipped iterators.
 #![allow(clippy::needless_range_loop)]
 
-use nalgebra::{SMatrix, Vector3};
+use nalgebra::{Matrix3, SMatrix, Vector3};
 
 use super::spatial::{
     column, inertia_regressor, inertia_regressor_transpose_mul, set_column, RigidInertia, Sv,
@@ -79,6 +79,35 @@ fn params_of(model: &Model, params: Option<&[f64]>, i: usize) -> RigidInertia {
     model.inertias.get(i).copied().unwrap_or(RigidInertia::ZERO)
 }
 
+/// `Some(a_z)` when the joint axis `a` is exactly `±z` of its joint frame (`a = [0, 0, ±1]`,
+/// every joint of the Gen3's URDF), for [`z_joint_rotation`]; `None` otherwise.
+#[inline]
+pub(crate) fn z_axis(a: &Vector3<f64>) -> Option<f64> {
+    (a.x == 0.0 && a.y == 0.0 && a.z.abs() == 1.0).then_some(a.z)
+}
+
+/// Body i's rotation in its parent, `R_t Rot(a_z z, q)`, for an axis `±z` (`a_z = ±1`): the
+/// general `R_t (I + s K + (1 − c) K²)` of [`super::spatial::axis_rotation`] with its zero
+/// products left out. With `K = [a_z z]×`, `I + s K + (1 − c) K²` is `[[c', −a_z s, 0],
+/// [a_z s, c', 0], [0, 0, 1]]` where `c' = 1 − (1 − c)` is the diagonal as Rodrigues' formula
+/// rounds it, so the columns of the product are `c' r₀ + a_z s r₁`, `c' r₁ − a_z s r₀` and `r₂`
+/// (`r_j` the columns of `R_t`): the same values as the general path, up to the sign of a zero
+/// (tests: `z_axis_kinematics_equal_the_general_path`).
+#[inline]
+pub(crate) fn z_joint_rotation(rt: &Matrix3<f64>, az: f64, q: f64) -> Matrix3<f64> {
+    let (s, c) = q.sin_cos();
+    let cd = 1.0 - (1.0 - c);
+    let s = az * s;
+    let mut r = Matrix3::zeros();
+    for a in 0..3 {
+        let (r0, r1) = (rt[(a, 0)], rt[(a, 1)]);
+        r[(a, 0)] = r0 * cd + r1 * s;
+        r[(a, 1)] = r1 * cd - r0 * s;
+        r[(a, 2)] = rt[(a, 2)];
+    }
+    r
+}
+
 /// Joint transforms and base-frame poses of every body at q (q already validated). Skipped when
 /// `data` already holds them for this model and exactly this q (same bits): a controller period
 /// that needs the feature-point Jacobians and the Slotine–Li products computes them once.
@@ -98,11 +127,12 @@ fn kinematics(model: &Model, data: &mut Data, q: &[f64]) {
     data.kin_id = 0;
     for i in 0..model.n {
         let xt = &model.x_tree[i];
-        let rot = super::spatial::axis_rotation(&model.axes[i], q[i]);
-        let x = Transform {
-            r: xt.r * rot,
-            p: xt.p,
+        let a = &model.axes[i];
+        let r = match z_axis(a) {
+            Some(az) => z_joint_rotation(&xt.r, az, q[i]),
+            None => xt.r * super::spatial::axis_rotation(a, q[i]),
         };
+        let x = Transform { r, p: xt.p };
         data.xrel[i] = x;
         data.xworld[i] = if i == 0 {
             x

@@ -37,6 +37,8 @@ pub use algorithms::{
     link_points_jacobians, link_pose, link_poses, mass_matrix, point_jacobian, regressor,
     regressor_transpose_mul, rnea, slotine_li, slotine_li_and_transpose_mul, solve_last_mass,
 };
+#[cfg(test)]
+use algorithms::{z_axis, z_joint_rotation};
 pub use fused::{ChainKernel, SlotineLiKernel};
 pub use inertial::{is_physically_consistent, pseudo_inertia, Inertial};
 pub use spatial::{RigidInertia, Sv, Transform};

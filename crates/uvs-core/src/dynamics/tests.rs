@@ -1359,3 +1359,87 @@ fn chain_kernel_equals_the_fused_pass_for_every_dof() {
         assert!(tau.iter().chain(&grad).all(|x| *x == 5.0));
     }
 }
+
+/// Equal as `f64` and with the same bits, except that a zero may have either sign (what the
+/// axis-specialised paths promise).
+fn same_up_to_zero_sign(a: f64, b: f64) -> bool {
+    a.to_bits() == b.to_bits() || (a == 0.0 && b == 0.0)
+}
+
+/// The kinematics' `±z` path ([`algorithms::z_joint_rotation`], taken when
+/// [`algorithms::z_axis`] holds): every joint of the Gen3 models takes it and no joint of the
+/// oblique arms does (a mutant of the axis test would give the same values, so the path is
+/// asserted); on the Gen3 models the joint rotations and the base-frame poses of
+/// `forward_kinematics` equal the general path `R_t · axis_rotation(a, q)` (composed the same
+/// way) bit for bit up to the sign of a zero, for 200 random configurations each (angles up to
+/// ±4π, and the exact angles 0, ±π/2, ±π); on the oblique arms they are the general path itself,
+/// bit for bit.
+#[test]
+fn z_axis_kinematics_equal_the_general_path() {
+    let zs = [gen3(), gen3_reduced(GEN3), gen3_reduced(GEN3_SEED)];
+    let obl = [oblique(), long_oblique_chain()];
+    for m in &zs {
+        assert!(m.axes.iter().all(|a| z_axis(a).is_some()), "{:?}", m.axes);
+    }
+    for m in &obl {
+        assert!(m.axes.iter().all(|a| z_axis(a).is_none()), "{:?}", m.axes);
+    }
+    assert_eq!(z_axis(&Vector3::new(0.0, 0.0, -1.0)), Some(-1.0));
+    assert_eq!(z_axis(&Vector3::new(0.0, 0.0, 1.0)), Some(1.0));
+    assert_eq!(z_axis(&Vector3::new(0.0, 1e-300, 1.0)), None);
+    assert_eq!(z_axis(&Vector3::new(1.0, 0.0, 0.0)), None);
+    let mut rng = Rng(0x5eed_2a15);
+    let special = [
+        0.0,
+        std::f64::consts::FRAC_PI_2,
+        -std::f64::consts::FRAC_PI_2,
+        std::f64::consts::PI,
+        -std::f64::consts::PI,
+    ];
+    for (mi, m) in zs.iter().chain(obl.iter()).enumerate() {
+        let z = mi < zs.len();
+        let n = m.dof();
+        let mut data = Data::new(m);
+        for t in 0..205 {
+            let q: Vec<f64> = if t < special.len() {
+                vec![special[t]; n]
+            } else {
+                rng.vec(n, 4.0 * std::f64::consts::PI)
+            };
+            forward_kinematics(m, &mut data, &q).unwrap();
+            let mut world = Transform::IDENTITY;
+            for i in 0..n {
+                let xt = &m.x_tree[i];
+                let r = xt.r * axis_rotation(&m.axes[i], q[i]);
+                if let Some(az) = z_axis(&m.axes[i]) {
+                    let rz = z_joint_rotation(&xt.r, az, q[i]);
+                    assert!(r
+                        .iter()
+                        .zip(rz.iter())
+                        .all(|(a, b)| same_up_to_zero_sign(*a, *b)));
+                }
+                let x = Transform { r, p: xt.p };
+                world = if i == 0 { x } else { world.compose(&x) };
+                let pairs = [(&data.xrel[i].r, &x.r), (&data.xworld[i].r, &world.r)];
+                for (got, want) in pairs {
+                    for (a, b) in got.iter().zip(want.iter()) {
+                        if z {
+                            assert!(
+                                same_up_to_zero_sign(*a, *b),
+                                "model {mi} body {i}: {a} vs {b}"
+                            );
+                        } else {
+                            assert_eq!(a.to_bits(), b.to_bits(), "model {mi} body {i}");
+                        }
+                    }
+                }
+                for (a, b) in data.xworld[i].p.iter().zip(world.p.iter()) {
+                    assert!(
+                        same_up_to_zero_sign(*a, *b),
+                        "model {mi} body {i}: {a} vs {b}"
+                    );
+                }
+            }
+        }
+    }
+}
