@@ -1101,8 +1101,14 @@ impl WangLiu {
             // The remaining terms (potential, optional printed terms) in the filter's metric:
             // `−M⁻¹{…}` in place of `−Γ⁻¹{…}`, so that ΔθᵀM θ̂̇ keeps the seed's cross terms.
             let braces = d.theta_rate.component_mul(&g.gamma) * -1.0;
-            if let Some(r) = self.info.solve(&braces) {
-                d.theta_rate = -r;
+            // With the potential inactive and no printed terms (the usual period) the braces
+            // are `+0` and so is `M⁻¹·0` (the triangular solves of a `+0` vector stay `+0`):
+            // the solve is skipped, and `θ̂̇` keeps the `−0` entries `−r` would give (test:
+            // `zero_braces_skip_the_filter_solve_bit_for_bit`).
+            if !braces.as_slice().iter().all(|b| b.to_bits() == 0) {
+                if let Some(r) = self.info.solve(&braces) {
+                    d.theta_rate = -r;
+                }
             }
         }
         let next = th + d.theta_rate * dt;

@@ -829,3 +829,64 @@ fn barrier_ratio_sets_epsilon_relative_to_the_reference() {
         assert!(PotentialParams::relative_to(1.0, r).is_err());
     }
 }
+
+/// R9, the skipped solve of `WangLiu::step_robust`: with every term of the braces zero (the
+/// potential inactive, no printed terms), eq. (32)'s rate is `−0` in every entry, the braces
+/// `−θ̂̇ ⊙ Γ` are `+0`, and the filter's `−M⁻¹·braces` is again `−0` in every entry, bit for bit,
+/// so skipping the solve changes nothing. Random filters (scenes, Γ, forgetting, priors) after
+/// 1–6 frames, and random `‖s_q‖²`, B2.
+#[test]
+fn zero_braces_skip_the_filter_solve_bit_for_bit() {
+    let mut rng = Rng(113);
+    let mut checked = 0;
+    for _ in 0..200 {
+        let k = rng.int(1, 4);
+        let s = random_scene(&mut rng, k, 4, 0.3);
+        let gamma = random_gamma(&mut rng);
+        let p = RobustParams {
+            memory_s: rng.uniform(0.5, 20.0),
+            prior_frames: 10f64.powf(rng.uniform(-1.0, 3.0)),
+            offset_prior_ratio: 10f64.powf(rng.uniform(-3.0, 0.0)),
+            ..RobustParams::default()
+        };
+        let mut f = InformationFilter::new();
+        let mut th = s.theta_hat;
+        for _ in 0..rng.int(1, 6) {
+            let x: Vec<Vector3<f64>> = (0..k).map(|_| rng.vec3(0.5)).collect();
+            if x.iter()
+                .any(|xi| depth(&s.theta, s.m34, xi) <= 0.05 * s.m34)
+            {
+                continue;
+            }
+            let y: Vec<Vector2<f64>> = x
+                .iter()
+                .map(|xi| {
+                    let cz = depth(&s.theta, s.m34, xi);
+                    let pu =
+                        s.theta[0] * xi[0] + s.theta[1] * xi[1] + s.theta[2] * xi[2] + s.theta[3];
+                    let pv =
+                        s.theta[4] * xi[0] + s.theta[5] * xi[1] + s.theta[6] * xi[2] + s.theta[7];
+                    Vector2::new(pu / cz, pv / cz)
+                })
+                .collect();
+            f.since = rng.uniform(0.001, 0.1);
+            if let Some(t) = f.update(&th, s.m34, &x, &y, 0.0, &gamma, &p) {
+                th = t;
+            }
+        }
+        let b2 = Theta::from_fn(|_, _| rng.uniform(0.0, 2.0));
+        let z = Theta::zeros();
+        let rate = adaptive_rate(&gamma, &b2, &z, &z, &z, rng.uniform(0.0, 5.0), &z);
+        assert!(rate.iter().all(|v| v.to_bits() == (-0.0f64).to_bits()));
+        let braces = rate.component_mul(&gamma) * -1.0;
+        assert!(braces.iter().all(|v| v.to_bits() == 0));
+        if let Some(r) = f.solve(&braces) {
+            let solved = -r;
+            for j in 0..N_THETA {
+                assert_eq!(solved[j].to_bits(), rate[j].to_bits());
+            }
+            checked += 1;
+        }
+    }
+    assert!(checked > 150, "{checked}");
+}
