@@ -48,9 +48,20 @@ impl std::error::Error for UvsError {}
 pub type Result<T> = core::result::Result<T, UvsError>;
 
 /// Returns `Err(NonFinite)` unless every value is finite.
+///
+/// Branch-free (one pass, no early exit, so the loop vectorises): a value is not finite exactly
+/// when its 11 exponent bits are all ones, i.e. when adding one to the exponent field carries
+/// into the sign bit; the carries of all values are OR-ed (the same answer as
+/// `values.iter().all(|v| v.is_finite())`, test `check_finite_is_is_finite_on_every_class`).
 #[inline]
 pub fn check_finite(arg: &'static str, values: &[f64]) -> Result<()> {
-    if values.iter().all(|v| v.is_finite()) {
+    const EXP: u64 = 0x7ff0_0000_0000_0000;
+    const EXP_ONE: u64 = 0x0010_0000_0000_0000;
+    let mut carry = 0u64;
+    for v in values {
+        carry |= (v.to_bits() & EXP).wrapping_add(EXP_ONE);
+    }
+    if carry >> 63 == 0 {
         Ok(())
     } else {
         Err(UvsError::NonFinite { arg })
@@ -78,6 +89,54 @@ mod tests {
         assert_eq!(err, UvsError::NonFinite { arg: "theta" });
         assert!(err.to_string().starts_with("theta:"));
         assert!(check_finite("u", &[f64::INFINITY]).is_err());
+    }
+
+    /// The branch-free check is `iter().all(is_finite)` on every class of `f64` (zeros of both
+    /// signs, subnormals, the extremes, infinities, NaNs of both signs with payloads), alone and
+    /// in every position of a slice of finite values, and on 100,000 random bit patterns (one
+    /// pattern alone and in pairs).
+    #[test]
+    fn check_finite_is_is_finite_on_every_class() {
+        let classes = [
+            0.0,
+            -0.0,
+            f64::MIN_POSITIVE,
+            f64::from_bits(1),
+            -f64::from_bits(0x000f_ffff_ffff_ffff),
+            1.0,
+            -3.5,
+            f64::MAX,
+            f64::MIN,
+            f64::from_bits(0x7fef_ffff_ffff_ffff),
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NAN,
+            -f64::NAN,
+            f64::from_bits(0x7ff0_0000_0000_0001),
+            f64::from_bits(0xfff8_dead_beef_0001),
+        ];
+        let want = |v: &[f64]| v.iter().all(|x| x.is_finite());
+        assert_eq!(check_finite("x", &[]), Ok(()));
+        for c in classes {
+            assert_eq!(check_finite("x", &[c]).is_ok(), c.is_finite(), "{c:?}");
+            for pos in 0..5 {
+                let mut v = [1.0, -2.0, 0.5, 7.0, -0.0];
+                v[pos] = c;
+                assert_eq!(check_finite("x", &v).is_ok(), want(&v), "{c:?} at {pos}");
+            }
+        }
+        let mut s = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = || {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            s
+        };
+        for _ in 0..100_000 {
+            let (a, b) = (f64::from_bits(next()), f64::from_bits(next()));
+            assert_eq!(check_finite("x", &[a]).is_ok(), a.is_finite());
+            assert_eq!(check_finite("x", &[a, b]).is_ok(), want(&[a, b]));
+        }
     }
 
     #[test]
