@@ -899,7 +899,7 @@ impl WangLiu {
         let dims = self.model.dims;
         let (k, n) = (dims.k(), dims.n());
         let m34 = self.model.m34;
-        let g = self.model.gains;
+        let g = &self.model.gains;
         if !dt.is_finite() || dt <= 0.0 {
             return Err(UvsError::Domain {
                 arg: "dt",
@@ -984,7 +984,7 @@ impl WangLiu {
         let dims = self.model.dims;
         let (k, n) = (dims.k(), dims.n());
         let m34 = self.model.m34;
-        let g = self.model.gains;
+        let g = &self.model.gains;
         let th = self.theta_hat;
         if self.z_min <= 0.0 {
             let zr = inp.x[..k]

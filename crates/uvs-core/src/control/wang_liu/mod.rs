@@ -64,6 +64,10 @@ pub struct WangLiuController {
     /// Integral action on the image error (R11): gain λ_i (1/s²), limit of `λ_i‖z_i‖` (px/s)
     /// and the integrals `z_i = ∫Δy_i dt`.
     integral: ImageIntegral,
+    /// Workspace of the feature points' positions and Jacobians (the first k entries are
+    /// overwritten by every vision step; kept here so that a step does not zero 1.5 kB).
+    x: [Vector3<f64>; K_MAX],
+    jacs: [PointJacobian; K_MAX],
 }
 
 /// Robust law, integral action on the image error (`docs/theory.md`, R11): the reference
@@ -190,6 +194,8 @@ impl WangLiuController {
             prev_theta: Theta::zeros(),
             adapt_velocity: None,
             integral: ImageIntegral::off(),
+            x: [Vector3::zeros(); K_MAX],
+            jacs: [PointJacobian::zeros(); K_MAX],
         })
     }
 
@@ -371,9 +377,8 @@ impl WangLiuController {
             self.holding = false;
         }
         if vision_ok {
-            let mut x = [Vector3::zeros(); K_MAX];
-            let mut jacs = [PointJacobian::zeros(); K_MAX];
-            self.points.evaluate(q, &mut x[..k], &mut jacs[..k])?;
+            self.points
+                .evaluate(q, &mut self.x[..k], &mut self.jacs[..k])?;
             let mut q_null = JointVector::zeros();
             if let Some(ns) = &self.null_space {
                 ns.velocity(q, &mut q_null.as_mut_slice()[..n]);
@@ -382,8 +387,8 @@ impl WangLiuController {
             self.integral
                 .update(dt, &y[..k], y_d, yd_dot, &mut yd_dot_i[..k]);
             let inp = StepInput {
-                x: &x[..k],
-                jacobians: &jacs[..k],
+                x: &self.x[..k],
+                jacobians: &self.jacs[..k],
                 y: &y[..k],
                 y_dot: &ydot[..k],
                 qdot: dq,
