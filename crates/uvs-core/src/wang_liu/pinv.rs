@@ -132,7 +132,27 @@ fn cholesky_shifted(
     shift: f64,
     l: &mut SMatrix<f64, N_MAX, N_MAX>,
 ) -> bool {
-    for j in 0..m.min(N_MAX) {
+    // One fixed-size copy of the loops per block size (unrolled, no index checks).
+    match m {
+        0 => true,
+        1 => cholesky_shifted_block::<1>(a, shift, l),
+        2 => cholesky_shifted_block::<2>(a, shift, l),
+        3 => cholesky_shifted_block::<3>(a, shift, l),
+        4 => cholesky_shifted_block::<4>(a, shift, l),
+        5 => cholesky_shifted_block::<5>(a, shift, l),
+        6 => cholesky_shifted_block::<6>(a, shift, l),
+        _ => cholesky_shifted_block::<N_MAX>(a, shift, l),
+    }
+}
+
+/// [`cholesky_shifted`] of the `M×M` block (`M ≤ N_MAX`): the same loops, in the same order.
+#[inline(always)]
+fn cholesky_shifted_block<const M: usize>(
+    a: &SMatrix<f64, N_MAX, N_MAX>,
+    shift: f64,
+    l: &mut SMatrix<f64, N_MAX, N_MAX>,
+) -> bool {
+    for j in 0..M {
         let mut d = a[(j, j)] - shift;
         for k in 0..j {
             d -= l[(j, k)] * l[(j, k)];
@@ -142,7 +162,7 @@ fn cholesky_shifted(
         }
         let djj = d.sqrt();
         l[(j, j)] = djj;
-        for i in j + 1..m.min(N_MAX) {
+        for i in j + 1..M {
             let mut s = a[(i, j)];
             for k in 0..j {
                 s -= l[(i, k)] * l[(j, k)];
@@ -545,6 +565,78 @@ mod tests {
             }
         }
         out
+    }
+
+    /// The runtime-size loops [`cholesky_shifted`] ran before its fixed-size blocks.
+    fn cholesky_shifted_loops(
+        a: &SMatrix<f64, N_MAX, N_MAX>,
+        m: usize,
+        shift: f64,
+        l: &mut SMatrix<f64, N_MAX, N_MAX>,
+    ) -> bool {
+        for j in 0..m.min(N_MAX) {
+            let mut d = a[(j, j)] - shift;
+            for k in 0..j {
+                d -= l[(j, k)] * l[(j, k)];
+            }
+            if !d.is_finite() || d <= 0.0 {
+                return false;
+            }
+            let djj = d.sqrt();
+            l[(j, j)] = djj;
+            for i in j + 1..m.min(N_MAX) {
+                let mut s = a[(i, j)];
+                for k in 0..j {
+                    s -= l[(i, k)] * l[(j, k)];
+                }
+                l[(i, j)] = s / djj;
+            }
+        }
+        true
+    }
+
+    /// [`cholesky_shifted`] by fixed-size blocks is the runtime-size loops bit for bit: the
+    /// same verdict and the same factor entries (and the same partial factor when it fails), for
+    /// every `m` in 0..=8, random Gram matrices (positive definite, and indefinite after the
+    /// shift), shifts from 0 to above the trace, and a non-finite entry.
+    #[test]
+    fn cholesky_blocks_equal_the_runtime_loops_bit_for_bit() {
+        let mut seed = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        let (mut ok, mut failed) = (0, 0);
+        for trial in 0..3000 {
+            let m = trial % 9;
+            let b = SMatrix::<f64, N_MAX, N_MAX>::from_fn(|_, _| next());
+            let mut g = b * b.transpose();
+            if trial % 50 == 7 {
+                g[(m.min(N_MAX - 1), 0)] = f64::NAN;
+            }
+            let tr = g.trace();
+            let shift = match trial % 3 {
+                0 => 0.0,
+                1 => (next() + 0.5) * 0.2 * tr,
+                _ => (next() + 0.5) * 1.5 * tr,
+            };
+            let mut l1 = SMatrix::<f64, N_MAX, N_MAX>::from_fn(|_, _| next());
+            let mut l2 = l1;
+            let r1 = cholesky_shifted(&g, m, shift, &mut l1);
+            let r2 = cholesky_shifted_loops(&g, m, shift, &mut l2);
+            assert_eq!(r1, r2, "trial {trial}");
+            for (x, y) in l1.iter().zip(l2.iter()) {
+                assert_eq!(x.to_bits(), y.to_bits(), "trial {trial}");
+            }
+            if r1 {
+                ok += 1;
+            } else {
+                failed += 1;
+            }
+        }
+        assert!(ok > 500 && failed > 500, "{ok} {failed}");
     }
 
     /// The fixed-size decomposition of the used block equals the old padded one: the same
