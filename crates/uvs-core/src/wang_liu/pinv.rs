@@ -173,6 +173,60 @@ fn cholesky_shifted_block<const M: usize>(
     true
 }
 
+/// `out = L⁻ᵀ L⁻¹ v` on the `M×M` block of the lower Cholesky factor `l` (`M ≤ N_MAX`; the
+/// other entries of `out` are left as they are): forward, then backward substitution.
+#[inline(always)]
+fn cholesky_solve_block<const M: usize>(
+    l: &SMatrix<f64, N_MAX, N_MAX>,
+    v: &SVector<f64, N_MAX>,
+    out: &mut SVector<f64, N_MAX>,
+) {
+    for i in 0..M {
+        let mut s = v[i];
+        for k in 0..i {
+            s -= l[(i, k)] * out[k];
+        }
+        out[i] = s / l[(i, i)];
+    }
+    for i in (0..M).rev() {
+        let mut s = out[i];
+        for k in i + 1..M {
+            s -= l[(k, i)] * out[k];
+        }
+        out[i] = s / l[(i, i)];
+    }
+}
+
+/// The `M×M` Gram block of `Q̂` into `g`: `QᵀQ` (`tall`, `M = n`) or `QQᵀ` (`M = 2k`), each
+/// entry summed in index order; one fixed-size copy of the loops per block size.
+#[inline(always)]
+fn gram_block<const M: usize>(
+    q: &QMatrix,
+    rows: usize,
+    n: usize,
+    tall: bool,
+    g: &mut SMatrix<f64, N_MAX, N_MAX>,
+) {
+    let qs = q.as_slice();
+    for a in 0..M {
+        for b in a..M {
+            let mut acc = 0.0;
+            if tall {
+                let (ca, cb) = (&qs[R_MAX * a..][..rows], &qs[R_MAX * b..][..rows]);
+                for (x, y) in ca.iter().zip(cb) {
+                    acc += x * y;
+                }
+            } else {
+                for c in 0..n {
+                    acc += q[(a, c)] * q[(b, c)];
+                }
+            }
+            g[(a, b)] = acc;
+            g[(b, a)] = acc;
+        }
+    }
+}
+
 /// Regularisation settings of [`Pinv`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PinvConfig {
@@ -285,21 +339,15 @@ impl Pinv {
         let tall = rows >= n;
         let m = if tall { n } else { rows };
         let mut g = SMatrix::<f64, N_MAX, N_MAX>::zeros();
-        for a in 0..m {
-            for b in a..m {
-                let mut acc = 0.0;
-                if tall {
-                    for r in 0..rows {
-                        acc += q[(r, a)] * q[(r, b)];
-                    }
-                } else {
-                    for c in 0..n {
-                        acc += q[(a, c)] * q[(b, c)];
-                    }
-                }
-                g[(a, b)] = acc;
-                g[(b, a)] = acc;
-            }
+        match m {
+            0 => {}
+            1 => gram_block::<1>(q, rows, n, tall, &mut g),
+            2 => gram_block::<2>(q, rows, n, tall, &mut g),
+            3 => gram_block::<3>(q, rows, n, tall, &mut g),
+            4 => gram_block::<4>(q, rows, n, tall, &mut g),
+            5 => gram_block::<5>(q, rows, n, tall, &mut g),
+            6 => gram_block::<6>(q, rows, n, tall, &mut g),
+            _ => gram_block::<N_MAX>(q, rows, n, tall, &mut g),
         }
         let mut trace = 0.0;
         for a in 0..m {
@@ -432,21 +480,18 @@ impl Pinv {
     fn gram_inv_apply(&self, v: &SVector<f64, N_MAX>) -> SVector<f64, N_MAX> {
         let mut out = SVector::<f64, N_MAX>::zeros();
         if self.fast {
-            // G⁻¹v = L⁻ᵀ L⁻¹ v: forward then backward substitution on the used block.
-            let m = self.m.min(N_MAX);
-            for i in 0..m {
-                let mut s = v[i];
-                for k in 0..i {
-                    s -= self.chol[(i, k)] * out[k];
-                }
-                out[i] = s / self.chol[(i, i)];
-            }
-            for i in (0..m).rev() {
-                let mut s = out[i];
-                for k in i + 1..m {
-                    s -= self.chol[(k, i)] * out[k];
-                }
-                out[i] = s / self.chol[(i, i)];
+            // G⁻¹v = L⁻ᵀ L⁻¹ v: forward then backward substitution on the used block, one
+            // fixed-size copy of the loops per block size (unrolled, no index checks).
+            let l = &self.chol;
+            match self.m {
+                0 => {}
+                1 => cholesky_solve_block::<1>(l, v, &mut out),
+                2 => cholesky_solve_block::<2>(l, v, &mut out),
+                3 => cholesky_solve_block::<3>(l, v, &mut out),
+                4 => cholesky_solve_block::<4>(l, v, &mut out),
+                5 => cholesky_solve_block::<5>(l, v, &mut out),
+                6 => cholesky_solve_block::<6>(l, v, &mut out),
+                _ => cholesky_solve_block::<N_MAX>(l, v, &mut out),
             }
             return out;
         }
@@ -637,6 +682,84 @@ mod tests {
             }
         }
         assert!(ok > 500 && failed > 500, "{ok} {failed}");
+    }
+
+    /// The Gram block and the fast path's triangular solves by fixed-size blocks are the
+    /// runtime-size loops bit for bit: every shape k = 1..=8, n = 1..=7 (tall and wide), 40
+    /// random `Q̂` each; the padded Gram of the factorisation and `G⁻¹v` for a random `v`.
+    #[test]
+    fn gram_and_solve_blocks_equal_the_runtime_loops_bit_for_bit() {
+        let mut seed = 0x2545_f491_4f6c_dd1du64;
+        let mut next = || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        let mut fast = 0;
+        for k in 1..=8 {
+            for n in 1..=7 {
+                let dims = Dims::new(k, n).unwrap();
+                let (rows, tall) = (2 * k, 2 * k >= n);
+                let m = if tall { n } else { rows };
+                for _ in 0..40 {
+                    let mut q = QMatrix::zeros();
+                    for r in 0..rows {
+                        for c in 0..n {
+                            q[(r, c)] = next();
+                        }
+                    }
+                    let mut want = SMatrix::<f64, N_MAX, N_MAX>::zeros();
+                    for a in 0..m {
+                        for b in a..m {
+                            let mut acc = 0.0;
+                            if tall {
+                                for r in 0..rows {
+                                    acc += q[(r, a)] * q[(r, b)];
+                                }
+                            } else {
+                                for c in 0..n {
+                                    acc += q[(a, c)] * q[(b, c)];
+                                }
+                            }
+                            want[(a, b)] = acc;
+                            want[(b, a)] = acc;
+                        }
+                    }
+                    let mut p = Pinv::new();
+                    if p.factor(&q, dims, &PinvConfig::default()).is_err() || !p.fast {
+                        continue;
+                    }
+                    fast += 1;
+                    for a in 0..m {
+                        for b in 0..m {
+                            assert_eq!(p.gram[(a, b)].to_bits(), want[(a, b)].to_bits());
+                        }
+                    }
+                    let v = SVector::<f64, N_MAX>::from_fn(|_, _| next());
+                    let mut out = SVector::<f64, N_MAX>::zeros();
+                    for i in 0..m {
+                        let mut s = v[i];
+                        for j in 0..i {
+                            s -= p.chol[(i, j)] * out[j];
+                        }
+                        out[i] = s / p.chol[(i, i)];
+                    }
+                    for i in (0..m).rev() {
+                        let mut s = out[i];
+                        for j in i + 1..m {
+                            s -= p.chol[(j, i)] * out[j];
+                        }
+                        out[i] = s / p.chol[(i, i)];
+                    }
+                    let got = p.gram_inv_apply(&v);
+                    for i in 0..N_MAX {
+                        assert_eq!(got[i].to_bits(), out[i].to_bits());
+                    }
+                }
+            }
+        }
+        assert!(fast > 1000, "{fast}");
     }
 
     /// The fixed-size decomposition of the used block equals the old padded one: the same
