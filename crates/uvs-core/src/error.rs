@@ -55,17 +55,23 @@ pub type Result<T> = core::result::Result<T, UvsError>;
 /// `values.iter().all(|v| v.is_finite())`, test `check_finite_is_is_finite_on_every_class`).
 #[inline]
 pub fn check_finite(arg: &'static str, values: &[f64]) -> Result<()> {
+    if all_finite(values) {
+        Ok(())
+    } else {
+        Err(UvsError::NonFinite { arg })
+    }
+}
+
+/// Whether every value is finite: the branch-free test of [`check_finite`].
+#[inline]
+pub fn all_finite(values: &[f64]) -> bool {
     const EXP: u64 = 0x7ff0_0000_0000_0000;
     const EXP_ONE: u64 = 0x0010_0000_0000_0000;
     let mut carry = 0u64;
     for v in values {
         carry |= (v.to_bits() & EXP).wrapping_add(EXP_ONE);
     }
-    if carry >> 63 == 0 {
-        Ok(())
-    } else {
-        Err(UvsError::NonFinite { arg })
-    }
+    carry >> 63 == 0
 }
 
 /// Returns `Err(Shape)` unless `got == expected`.
@@ -119,6 +125,7 @@ mod tests {
         assert_eq!(check_finite("x", &[]), Ok(()));
         for c in classes {
             assert_eq!(check_finite("x", &[c]).is_ok(), c.is_finite(), "{c:?}");
+            assert_eq!(all_finite(&[c]), c.is_finite(), "{c:?}");
             for pos in 0..5 {
                 let mut v = [1.0, -2.0, 0.5, 7.0, -0.0];
                 v[pos] = c;

@@ -31,7 +31,7 @@ use super::potential::{
     potential_gradient, singularity_measure, singularity_measure_gradient, PotentialParams,
 };
 use super::{Dims, ImageVector, JointVector, PointJacobian, QMatrix, Theta, K_MAX, N_THETA};
-use crate::error::{check_finite, check_len, Result, UvsError};
+use crate::error::{all_finite, check_finite, check_len, Result, UvsError};
 
 /// Which form of the adaptive rule (32) is integrated.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -763,10 +763,15 @@ pub struct WangLiu {
 
 fn check_points(arg: &'static str, k: usize, v: &[Vector2<f64>]) -> Result<()> {
     check_len(arg, k, v.len())?;
+    let mut ok = true;
     for p in v {
-        check_finite(arg, p.as_slice())?;
+        ok &= all_finite(p.as_slice());
     }
-    Ok(())
+    if ok {
+        Ok(())
+    } else {
+        Err(UvsError::NonFinite { arg })
+    }
 }
 
 /// The terms both adaptive laws compute the same way after the nominal references: q̈_r as the
@@ -1112,9 +1117,9 @@ impl WangLiu {
             }
         }
         let next = th + d.theta_rate * dt;
-        let ok = next.as_slice().iter().all(|v| v.is_finite())
-            && qddot_r.as_slice().iter().all(|v| v.is_finite())
-            && d.tau_img.as_slice().iter().all(|v| v.is_finite());
+        let ok = all_finite(next.as_slice())
+            && all_finite(qddot_r.as_slice())
+            && all_finite(d.tau_img.as_slice());
         if !ok {
             d.theta_rate.fill(0.0);
             d.tau_img.fill(0.0);

@@ -13,7 +13,7 @@ pub mod config;
 use super::{saturate_slice, LinkPoints, NullSpaceTask};
 use crate::control::servo::Events;
 use crate::dynamics::{self, Model};
-use crate::error::{check_finite, check_len, Result, UvsError};
+use crate::error::{all_finite, check_finite, check_len, Result, UvsError};
 use crate::wang_liu::{
     lyapunov_v, GateOutcome, ImageVelocityEstimator, InnovationGate, JointVector, PointJacobian,
     StepInput, Theta, WangLiu, K_MAX, N_MAX,
@@ -415,8 +415,7 @@ impl WangLiuController {
                 &mut f_phi.as_mut_slice()[..n],
                 &mut self.grad,
             )?;
-            let finite = f_phi.as_slice().iter().all(|v| v.is_finite())
-                && self.grad.iter().all(|v| v.is_finite());
+            let finite = all_finite(f_phi.as_slice()) && all_finite(&self.grad);
             if !finite && self.gate.is_some() {
                 // Robust law: a non-finite dynamics term is dropped for this period (image
                 // feedback and damping only) and φ̂ is not updated.
@@ -457,7 +456,7 @@ impl WangLiuController {
                 tau[j] = f_phi[j] - self.k1[j] * (dq[j] + self.hold_gain * (q[j] - self.q_hold[j]));
             }
         }
-        if tau.as_slice().iter().any(|v| !v.is_finite()) {
+        if !all_finite(tau.as_slice()) {
             return Err(UvsError::Singular {
                 what: "Wang-Liu torque is not finite",
             });
