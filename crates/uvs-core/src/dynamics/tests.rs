@@ -1375,6 +1375,7 @@ fn same_up_to_zero_sign(a: f64, b: f64) -> bool {
 /// ±4π, and the exact angles 0, ±π/2, ±π); on the oblique arms they are the general path itself,
 /// bit for bit.
 #[test]
+#[allow(clippy::needless_range_loop)] // q, axes, x_tree and the workspace in parallel
 fn z_axis_kinematics_equal_the_general_path() {
     let zs = [gen3(), gen3_reduced(GEN3), gen3_reduced(GEN3_SEED)];
     let obl = [oblique(), long_oblique_chain()];
