@@ -31,7 +31,7 @@ use super::potential::{
     potential_gradient, singularity_measure, singularity_measure_gradient, PotentialParams,
 };
 use super::{Dims, ImageVector, JointVector, PointJacobian, QMatrix, Theta, K_MAX, N_THETA};
-use crate::error::{check_finite, check_len, Result, UvsError};
+use crate::error::{all_finite, check_finite, check_len, Result, UvsError};
 
 /// Which form of the adaptive rule (32) is integrated.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -245,7 +245,7 @@ impl InformationFilter {
             }
             self.chol = nalgebra::linalg::Cholesky::new(m0);
         }
-        if !(q.is_finite() && q > d2 && h.iter().all(|v| v.is_finite())) {
+        if !(q.is_finite() && q > d2 && h.as_slice().iter().all(|v| v.is_finite())) {
             self.skipped += 1;
             return None;
         }
@@ -655,10 +655,10 @@ pub fn nominal_references_floored(
 ) -> Result<bool> {
     let (k, n) = (dims.k(), dims.n());
     let mut floored = false;
-    d.qdot.fill(0.0);
+    d.qdot.as_mut_slice().fill(0.0);
     d.qdot.as_mut_slice()[..n].copy_from_slice(&inp.qdot[..n]);
-    d.z_r.fill(0.0);
-    d.h_hat.fill(0.0);
+    d.z_r.as_mut_slice().fill(0.0);
+    d.h_hat.as_mut_slice().fill(0.0);
     for i in 0..k {
         let mut cz = depth(th, m34, &inp.x[i]);
         if depth_floor > 0.0 && (cz.is_nan() || cz < depth_floor) {
@@ -763,10 +763,15 @@ pub struct WangLiu {
 
 fn check_points(arg: &'static str, k: usize, v: &[Vector2<f64>]) -> Result<()> {
     check_len(arg, k, v.len())?;
+    let mut ok = true;
     for p in v {
-        check_finite(arg, p.as_slice())?;
+        ok &= all_finite(p.as_slice());
     }
-    Ok(())
+    if ok {
+        Ok(())
+    } else {
+        Err(UvsError::NonFinite { arg })
+    }
 }
 
 /// The terms both adaptive laws compute the same way after the nominal references: q̈_r as the
@@ -899,7 +904,7 @@ impl WangLiu {
         let dims = self.model.dims;
         let (k, n) = (dims.k(), dims.n());
         let m34 = self.model.m34;
-        let g = self.model.gains;
+        let g = &self.model.gains;
         if !dt.is_finite() || dt <= 0.0 {
             return Err(UvsError::Domain {
                 arg: "dt",
@@ -964,7 +969,9 @@ impl WangLiu {
         let sq2 = d.r.s_q.norm_squared();
         d.theta_rate = adaptive_rate(&g.gamma, &g.b2, &y_h, &l_t_sq, &w_b1_e, sq2, &d.grad_u);
         let next = th + d.theta_rate * dt;
-        if next.iter().any(|v| !v.is_finite()) || qddot_r.iter().any(|v| !v.is_finite()) {
+        if next.as_slice().iter().any(|v| !v.is_finite())
+            || qddot_r.as_slice().iter().any(|v| !v.is_finite())
+        {
             return Err(UvsError::NonFinite { arg: "theta_hat" });
         }
         d.qddot_r = qddot_r;
@@ -982,7 +989,7 @@ impl WangLiu {
         let dims = self.model.dims;
         let (k, n) = (dims.k(), dims.n());
         let m34 = self.model.m34;
-        let g = self.model.gains;
+        let g = &self.model.gains;
         let th = self.theta_hat;
         if self.z_min <= 0.0 {
             let zr = inp.x[..k]
@@ -1099,14 +1106,20 @@ impl WangLiu {
             // The remaining terms (potential, optional printed terms) in the filter's metric:
             // `−M⁻¹{…}` in place of `−Γ⁻¹{…}`, so that ΔθᵀM θ̂̇ keeps the seed's cross terms.
             let braces = d.theta_rate.component_mul(&g.gamma) * -1.0;
-            if let Some(r) = self.info.solve(&braces) {
-                d.theta_rate = -r;
+            // With the potential inactive and no printed terms (the usual period) the braces
+            // are `+0` and so is `M⁻¹·0` (the triangular solves of a `+0` vector stay `+0`):
+            // the solve is skipped, and `θ̂̇` keeps the `−0` entries `−r` would give (test:
+            // `zero_braces_skip_the_filter_solve_bit_for_bit`).
+            if !braces.as_slice().iter().all(|b| b.to_bits() == 0) {
+                if let Some(r) = self.info.solve(&braces) {
+                    d.theta_rate = -r;
+                }
             }
         }
         let next = th + d.theta_rate * dt;
-        let ok = next.iter().all(|v| v.is_finite())
-            && qddot_r.iter().all(|v| v.is_finite())
-            && d.tau_img.iter().all(|v| v.is_finite());
+        let ok = all_finite(next.as_slice())
+            && all_finite(qddot_r.as_slice())
+            && all_finite(d.tau_img.as_slice());
         if !ok {
             d.theta_rate.fill(0.0);
             d.tau_img.fill(0.0);
