@@ -232,13 +232,15 @@ fn builtin_metrics_match_the_pre_refactor_values() {
         // relative) gave 41.585656855726846 px. Issue 13 round 4 computes the kernel's block of
         // Yᵀσ in a reduced form (`dynamics::fused::gradient_block`: the same products to
         // rounding, ≤ 1e-12 relative against the explicit regressor); the adaptation's rounding
-        // moves this chaotic run to 51.14996904342883 px. Issue 13 round 5 takes §1.1's and the
-        // trajectory's sines and cosines from the `libm` crate (`sincos`, within 1 ulp of the
+        // moves this chaotic run to 51.14996904342883 px. Issue 13 round 5 takes every sine and
+        // cosine of the 1 kHz path (§1.1's, the trajectory's, the kernel's and the plant's
+        // joint rotations) from the `libm` crate (`uvs_core::sincos`, within 1 ulp of the
         // system libm's) and θ4, θ6's from the abbreviations (`Trig::joint_sin_cos`), and the
-        // kernel forms Yᵀσ's `w_i` as `v_i − v_{r,i}` (σ = q̇ − q̇_r): the rounding of every
-        // kinematic term and of the adaptation moves, and this run with it, to the value pinned
-        // here. The robust pin below is unchanged (to 1e-6).
-        ("leite-translation/printed", None, 29.85996559062427, 39.0),
+        // kernel forms Yᵀσ's `w_i` as `v_i − v_{r,i}` (σ = q̇ − q̇_r): the rounding of the
+        // kinematics, the plant and the adaptation moves, and this run with it (29.96, 31.43,
+        // 29.86 px after each of the three changes), to the value pinned here. The robust pin
+        // below is unchanged (to 1e-6).
+        ("leite-translation/printed", None, 31.01917150667317, 39.0),
         // The robust law with the integral action R13 (integral_ratio = 1); 0.1762053236341818 px
         // before it. With the per-joint velocity bound R14 and the velocity damper R15
         // (velocity_ratio = 0.4, damper_gain = 1): 0.1064 px and max |τ| 31.9 N·m (was

@@ -95,7 +95,7 @@ pub(crate) fn z_axis(a: &Vector3<f64>) -> Option<f64> {
 /// (tests: `z_axis_kinematics_equal_the_general_path`).
 #[inline]
 pub(crate) fn z_joint_rotation(rt: &Matrix3<f64>, az: f64, q: f64) -> Matrix3<f64> {
-    let (s, c) = q.sin_cos();
+    let (s, c) = crate::sincos::sin_cos(q);
     let cd = 1.0 - (1.0 - c);
     let s = az * s;
     let mut r = Matrix3::zeros();

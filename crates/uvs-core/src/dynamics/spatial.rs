@@ -126,7 +126,7 @@ impl Transform {
 /// Rotation by `angle` about the unit vector `axis` (Rodrigues).
 #[inline]
 pub fn axis_rotation(axis: &Vector3<f64>, angle: f64) -> Matrix3<f64> {
-    let (s, c) = angle.sin_cos();
+    let (s, c) = crate::sincos::sin_cos(angle);
     let k = skew(axis);
     Matrix3::identity() + k * s + k * k * (1.0 - c)
 }
