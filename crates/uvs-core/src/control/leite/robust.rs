@@ -1669,6 +1669,44 @@ pub(super) mod tests {
         );
     }
 
+    /// R3's damping and floor by value, on `J_s J_sᵀ = diag(σ1², σ2², σ3²)` (`a_v = 1/4`, so
+    /// `D = I`): `λ² = (λ_rel σ1)²(1 − (σ3/(ε_rel σ1))²)` below the threshold, 0 above it; with
+    /// `λ_rel = 0` and σ3² far below the floor, `Ĵ_v J^†`'s third diagonal entry is
+    /// `σ3²/(σ3² + 10⁻¹²‖J_sJ_sᵀ‖_F)`.
+    #[test]
+    fn scaled_pinv_damping_and_floor_by_value() {
+        let j = |s1: f64, s2: f64, s3: f64| {
+            Matrix3x4::new(s1, 0.0, 0.0, 0.0, 0.0, s2, 0.0, 0.0, 0.0, 0.0, s3, 0.0)
+        };
+        let (eps, lam) = (0.05, 0.1);
+        for (s1, s2, s3) in [
+            (10.0, 7.0, 0.2),
+            (10.0, 10.0, 0.45),
+            (3.0, 1.0, 0.01),
+            (5.0, 4.0, 0.3),
+        ] {
+            let (_, _, l2) = scaled_damped_pinv(&j(s1, s2, s3), 0.25, eps, lam).unwrap();
+            let ratio: f64 = s3 / s1;
+            let want = if ratio >= eps {
+                0.0
+            } else {
+                lam * lam * s1 * s1 * (1.0 - (ratio / eps).powi(2))
+            };
+            assert!(
+                (l2 - want).abs() <= 1e-12 * want.max(1e-300),
+                "{l2} vs {want}"
+            );
+        }
+        let (s1, s2, s3) = (10.0f64, 5.0f64, 1e-7f64);
+        let fro = (s1.powi(4) + s2.powi(4) + s3.powi(4)).sqrt();
+        let jm = j(s1, s2, s3);
+        let (p, _, l2) = scaled_damped_pinv(&jm, 0.25, eps, 0.0).unwrap();
+        assert_eq!(l2, 0.0);
+        let e = (jm * p)[(2, 2)];
+        let want = s3 * s3 / (s3 * s3 + 1e-12 * fro);
+        assert!((e - want).abs() <= 1e-6 * want, "{e} vs {want}");
+    }
+
     /// R7: a +300 px detection fails the gate; a detection consistent with the observer passes,
     /// however far the trajectory is (the gate never sees the reference).
     #[test]
