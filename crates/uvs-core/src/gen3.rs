@@ -208,7 +208,7 @@ pub fn jacobian_trig(l: &Links, t: &Trig) -> Matrix4<f64> {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
     pub(crate) fn lcg(seed: &mut u64) -> f64 {

@@ -30,14 +30,8 @@ pub fn sin_cos4(x: [f64; 4]) -> ([f64; 4], [f64; 4]) {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::gen3::tests::lcg;
     use std::f64::consts::PI;
-
-    fn lcg(seed: &mut u64) -> f64 {
-        *seed = seed
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        ((*seed >> 11) as f64) / ((1u64 << 53) as f64)
-    }
 
     /// Distance in ulp between two doubles of the same sign class (`±0` equal).
     fn ulps(a: f64, b: f64) -> u64 {

@@ -323,6 +323,16 @@ mod tests {
         Vector4::from_fn(|_, _| rng.range(-2.5, 2.5))
     }
 
+    /// Filter settings over their useful ranges (memory, priors, the offset and tilt ratios).
+    fn random_gains(rng: &mut Lcg) -> FilterGains {
+        FilterGains {
+            memory_s: rng.range(0.5, 20.0),
+            prior_frames: rng.range(1.0, 30.0),
+            offset_prior_ratio: rng.range(1e-3, 1.0),
+            tilt_prior_frames: rng.range(0.1, 30.0),
+        }
+    }
+
     #[test]
     fn regressor_jacobian_equals_finite_differences() {
         let mut rng = Lcg(3);
@@ -424,12 +434,7 @@ mod tests {
             let truth = ProjParams::from_fn(|_, _| rng.range(-1.0, 1.0));
             let mut est = truth + ProjParams::from_fn(|_, _| rng.range(-0.3, 0.3));
             let mut f = PositionFilter::default();
-            let g = FilterGains {
-                memory_s: rng.range(0.5, 20.0),
-                prior_frames: rng.range(1.0, 30.0),
-                offset_prior_ratio: rng.range(1e-3, 1.0),
-                tilt_prior_frames: rng.range(0.1, 30.0),
-            };
+            let g = random_gains(&mut rng);
             let noisy = case % 2 == 0;
             let mut t = 0.0;
             for k in 0..15 {
@@ -484,12 +489,7 @@ mod tests {
         for case in 0..40 {
             let mut est = ProjParams::from_fn(|_, _| rng.range(-1.0, 1.0));
             let mut f = PositionFilter::default();
-            let g = FilterGains {
-                memory_s: rng.range(0.5, 20.0),
-                prior_frames: rng.range(1.0, 30.0),
-                offset_prior_ratio: rng.range(1e-3, 1.0),
-                tilt_prior_frames: rng.range(0.1, 30.0),
-            };
+            let g = random_gains(&mut rng);
             let mut t = 0.0;
             for k in 0..12 {
                 let phi = regressor_phi(&Trig::new(&random_theta(&mut rng)));
