@@ -69,6 +69,59 @@ fn tmul(m: &M3, x: &V3) -> V3 {
     ]
 }
 
+/// A joint's rotation `R` (child axes in parent coordinates) as the passes use it: `Rᵀx`
+/// (parent → child coordinates) and `Rx` (child → parent).
+trait Rot: Copy {
+    fn to_child(&self, x: &V3) -> V3;
+    fn to_parent(&self, x: &V3) -> V3;
+}
+
+impl Rot for M3 {
+    #[inline(always)]
+    fn to_child(&self, x: &V3) -> V3 {
+        tmul(self, x)
+    }
+    #[inline(always)]
+    fn to_parent(&self, x: &V3) -> V3 {
+        mul(self, x)
+    }
+}
+
+/// `R = Rx(α) Rz(q)` (a modified-DH joint: the tree rotation a rotation about x by the twist α,
+/// the joint a rotation about its frame's z; the signed axis `±z` folded into `s = ±sin q`),
+/// applied factor by factor: `Rᵀx = Rz(q)ᵀ(Rx(α)ᵀx)`, 12 flops instead of the 15 of the
+/// assembled matrix, and no matrix to assemble (18 flops more per joint).
+#[derive(Clone, Copy, Debug, Default)]
+struct DhRot {
+    /// `cos α`, `sin α` of the twist (the tree rotation's entries, exactly).
+    ca: f64,
+    sa: f64,
+    /// `cos q`, `a_z sin q`.
+    c: f64,
+    s: f64,
+}
+
+impl Rot for DhRot {
+    #[inline(always)]
+    fn to_child(&self, x: &V3) -> V3 {
+        // Rx(α)ᵀx = [x0, cα x1 + sα x2, −sα x1 + cα x2], then Rz(q)ᵀ.
+        let y1 = self.ca * x[1] + self.sa * x[2];
+        let y2 = self.ca * x[2] - self.sa * x[1];
+        [self.c * x[0] + self.s * y1, self.c * y1 - self.s * x[0], y2]
+    }
+    #[inline(always)]
+    fn to_parent(&self, x: &V3) -> V3 {
+        // Rz(q)x = [c x0 − s x1, s x0 + c x1, x2], then Rx(α).
+        let z0 = self.c * x[0] - self.s * x[1];
+        let z1 = self.s * x[0] + self.c * x[1];
+        [
+            z0,
+            self.ca * z1 - self.sa * x[2],
+            self.sa * z1 + self.ca * x[2],
+        ]
+    }
+}
+
 /// A spatial motion or force vector `[angular; linear]` (Featherstone's convention, as
 /// [`super::Sv`]).
 #[derive(Clone, Copy, Debug, Default)]
@@ -113,6 +166,8 @@ struct Joint {
     p: V3,
     /// Signed joint axis in the body frame.
     axis: V3,
+    /// `(cos α, sin α)` when the tree rotation is exactly `Rx(α)` (see [`DhRot`]).
+    twist: Option<(f64, f64)>,
 }
 
 /// One spatial vector per body, component-major (`a[k][i]`: component k of body i), so that a
@@ -155,6 +210,9 @@ pub struct SlotineLiKernel<const N: usize> {
     /// Every signed joint axis is `±z` of its joint frame (the Gen3's URDF): the passes then
     /// skip the zero axis components (the same values; see [`SlotineLiKernel::passes`]).
     z_axes: bool,
+    /// Moreover every tree rotation is exactly a rotation about x (modified DH; the Gen3's
+    /// URDF, whose twists are multiples of π/2): the joint rotations are applied as [`DhRot`].
+    dh: bool,
 }
 
 /// The 3×3 entries of a nalgebra matrix, row-major.
@@ -168,13 +226,25 @@ fn m3(m: &nalgebra::Matrix3<f64>) -> M3 {
     o
 }
 
+/// `(cos α, sin α)` if `r` is exactly `Rx(α) = [1 0 0; 0 cα −sα; 0 sα cα]` (entry by entry,
+/// no tolerance), else `None`.
+fn x_twist(r: &M3) -> Option<(f64, f64)> {
+    let (ca, sa) = (r[1][1], r[2][1]);
+    let exact = r[0] == [1.0, 0.0, 0.0]
+        && r[1][0] == 0.0
+        && r[2][0] == 0.0
+        && r[2][2] == ca
+        && r[1][2] == -sa;
+    exact.then_some((ca, sa))
+}
+
 /// `m·x` on a motion vector's parent coordinates → child coordinates: `ᶜXₚ m = [Rᵀm_a ;
 /// Rᵀ(m_l − p×m_a)]` (Featherstone's motion transform, as [`super::Transform::motion_to_child`]).
 #[inline(always)]
-fn motion_to_child(r: &M3, p: &V3, m: &S6) -> S6 {
+fn motion_to_child<R: Rot>(r: &R, p: &V3, m: &S6) -> S6 {
     S6 {
-        a: tmul(r, &m.a),
-        l: tmul(r, &sub(&m.l, &cross(p, &m.a))),
+        a: r.to_child(&m.a),
+        l: r.to_child(&sub(&m.l, &cross(p, &m.a))),
     }
 }
 
@@ -241,12 +311,7 @@ fn inertia_mul(p: &[f64; 10], u: &S6) -> S6 {
     }
 }
 
-/// Whether every entry is finite (one pass, no early exit and no chain of dependent
-/// floating-point adds: the entries' `is_finite` are and-ed, which vectorises).
-#[inline(always)]
-fn all_finite(xs: &[f64]) -> bool {
-    xs.iter().fold(true, |ok, x| ok & x.is_finite())
-}
+use crate::error::all_finite;
 
 impl<const N: usize> SlotineLiKernel<N> {
     /// The kernel of `model` (dof `N`) in the joint convention `q_model = sign ∘ θ` (entries
@@ -272,16 +337,19 @@ impl<const N: usize> SlotineLiKernel<N> {
                 p2: m3(&(rt * k)),
                 p: [xt.p.x, xt.p.y, xt.p.z],
                 axis: [a.x, a.y, a.z],
+                twist: x_twist(&m3(&rt)),
             };
         }
         let g = model.gravity;
         let z_axes = joints
             .iter()
             .all(|j| j.axis[0] == 0.0 && j.axis[1] == 0.0 && j.axis[2].abs() == 1.0);
+        let dh = z_axes && joints.iter().all(|j| j.twist.is_some());
         Ok(SlotineLiKernel {
             joints,
             gravity: [g.x, g.y, g.z],
             z_axes,
+            dh,
         })
     }
 
@@ -289,6 +357,13 @@ impl<const N: usize> SlotineLiKernel<N> {
     /// axis-specialised path (the same values as the general one).
     pub fn axis_specialised(&self) -> bool {
         self.z_axes
+    }
+
+    /// Whether moreover every tree rotation is a rotation about x, so that
+    /// [`SlotineLiKernel::torque_and_gradient`] applies the joint rotations as `Rx(α) Rz(q)`
+    /// (the same values to rounding as the assembled matrices).
+    pub fn dh_specialised(&self) -> bool {
+        self.dh
     }
 
     /// Number of inertial parameters (10 per body).
@@ -357,7 +432,20 @@ impl<const N: usize> SlotineLiKernel<N> {
             };
             sc[i] = [s, c];
         }
-        if self.z_axes {
+        if self.dh {
+            let rotation = |i: usize| {
+                let j = &self.joints[i];
+                let [s, c] = sc[i];
+                let (ca, sa) = j.twist.unwrap_or((1.0, 0.0));
+                DhRot {
+                    ca,
+                    sa,
+                    c,
+                    s: j.axis[2] * s,
+                }
+            };
+            self.run::<true, _>(rotation, dq, dq_r, ddq_r, params, sigma, tau, grad);
+        } else if self.z_axes {
             // Axis ±z: `I + K²` keeps only the third column and `K²`, `K` only the first two,
             // so the third column of `R_t Rot` is `R_t`'s and the other two are `c p1 + s p2`.
             let rotation = |i: usize| {
@@ -371,7 +459,7 @@ impl<const N: usize> SlotineLiKernel<N> {
                 }
                 r
             };
-            self.run::<true>(rotation, dq, dq_r, ddq_r, params, sigma, tau, grad);
+            self.run::<true, _>(rotation, dq, dq_r, ddq_r, params, sigma, tau, grad);
         } else {
             let rotation = |i: usize| {
                 let j = &self.joints[i];
@@ -384,7 +472,7 @@ impl<const N: usize> SlotineLiKernel<N> {
                 }
                 r
             };
-            self.run::<false>(rotation, dq, dq_r, ddq_r, params, sigma, tau, grad);
+            self.run::<false, _>(rotation, dq, dq_r, ddq_r, params, sigma, tau, grad);
         }
         Ok(())
     }
@@ -416,9 +504,9 @@ impl<const N: usize> SlotineLiKernel<N> {
         })?;
         let rotation = |i: usize| m3(&rot[i].r);
         if self.z_axes {
-            self.run::<true>(rotation, dq, dq_r, ddq_r, params, sigma, tau, grad);
+            self.run::<true, _>(rotation, dq, dq_r, ddq_r, params, sigma, tau, grad);
         } else {
-            self.run::<false>(rotation, dq, dq_r, ddq_r, params, sigma, tau, grad);
+            self.run::<false, _>(rotation, dq, dq_r, ddq_r, params, sigma, tau, grad);
         }
         Ok(())
     }
@@ -433,9 +521,9 @@ impl<const N: usize> SlotineLiKernel<N> {
     /// [`SlotineLiKernel::passes`] with `W` chosen by [`SlotineLiKernel::sigma_is_velocity_error`].
     #[allow(clippy::too_many_arguments)]
     #[inline(always)]
-    fn run<const Z: bool>(
+    fn run<const Z: bool, R: Rot + Default>(
         &self,
-        rotation: impl Fn(usize) -> M3,
+        rotation: impl Fn(usize) -> R,
         dq: &[f64; N],
         dq_r: &[f64; N],
         ddq_r: &[f64; N],
@@ -445,9 +533,9 @@ impl<const N: usize> SlotineLiKernel<N> {
         grad: &mut [f64],
     ) {
         if Self::sigma_is_velocity_error(dq, dq_r, sigma) {
-            self.passes::<Z, true>(rotation, dq, dq_r, ddq_r, params, sigma, tau, grad);
+            self.passes::<Z, true, R>(rotation, dq, dq_r, ddq_r, params, sigma, tau, grad);
         } else {
-            self.passes::<Z, false>(rotation, dq, dq_r, ddq_r, params, sigma, tau, grad);
+            self.passes::<Z, false, R>(rotation, dq, dq_r, ddq_r, params, sigma, tau, grad);
         }
     }
 
@@ -460,9 +548,9 @@ impl<const N: usize> SlotineLiKernel<N> {
     /// (a few `ε(|v_i| + |v_{r,i}|)`; tests against the recursion).
     #[allow(clippy::too_many_arguments)]
     #[inline(always)]
-    fn passes<const Z: bool, const W: bool>(
+    fn passes<const Z: bool, const W: bool, R: Rot + Default>(
         &self,
-        rotation: impl Fn(usize) -> M3,
+        rotation: impl Fn(usize) -> R,
         dq: &[f64; N],
         dq_r: &[f64; N],
         ddq_r: &[f64; N],
@@ -473,7 +561,7 @@ impl<const N: usize> SlotineLiKernel<N> {
     ) {
         // 1. Kinematics and forward pass (sequential along the chain): body i's rotation in
         // its parent, v, v_r, a_r and w, in body coordinates.
-        let mut rot = [[[0.0; 3]; 3]; N];
+        let mut rot = [R::default(); N];
         let (mut sv, mut svr, mut sar, mut sw) = (
             Soa6::<N>::ZERO,
             Soa6::<N>::ZERO,
@@ -598,22 +686,24 @@ impl<const N: usize> SlotineLiKernel<N> {
             };
             // Transported to the parent: ᵖX*꜀ f = [R f_a + p × R f_l ; R f_l].
             let r = &rot[i];
-            let rf = mul(r, &f.l);
+            let rf = r.to_parent(&f.l);
             child = S6 {
-                a: add(&mul(r, &f.a), &cross(&self.joints[i].p, &rf)),
+                a: add(&r.to_parent(&f.a), &cross(&self.joints[i].p, &rf)),
                 l: rf,
             };
         }
     }
 
     /// [`SlotineLiKernel::torque_and_gradient`] with the `W` choice of
-    /// [`SlotineLiKernel::passes`] forced (`w_from_v`; with `true`, `sigma` must be `dq − dq_r`):
-    /// the tests compare the two.
+    /// [`SlotineLiKernel::passes`] forced (`w_from_v`; with `true`, `sigma` must be `dq − dq_r`)
+    /// and the joint rotations as [`DhRot`] (`dh`, only for a [`SlotineLiKernel::dh_specialised`]
+    /// kernel) or as assembled matrices: the tests compare them.
     #[cfg(test)]
     #[allow(clippy::too_many_arguments)]
-    pub(crate) fn torque_and_gradient_forced_w(
+    pub(crate) fn torque_and_gradient_forced(
         &self,
         w_from_v: bool,
+        dh: bool,
         q: &[f64; N],
         dq: &[f64; N],
         dq_r: &[f64; N],
@@ -623,7 +713,8 @@ impl<const N: usize> SlotineLiKernel<N> {
         tau: &mut [f64; N],
         grad: &mut [f64],
     ) {
-        let rotation = |i: usize| {
+        assert!(!dh || self.dh, "the DH path needs a DH kernel");
+        let matrix = |i: usize| {
             let j = &self.joints[i];
             let (s, c) = crate::sincos::sin_cos(q[i]);
             let mut r = [[0.0; 3]; 3];
@@ -634,18 +725,36 @@ impl<const N: usize> SlotineLiKernel<N> {
             }
             r
         };
-        match (self.z_axes, w_from_v) {
-            (true, true) => {
-                self.passes::<true, true>(rotation, dq, dq_r, ddq_r, params, sigma, tau, grad)
+        let dh_rot = |i: usize| {
+            let j = &self.joints[i];
+            let (s, c) = crate::sincos::sin_cos(q[i]);
+            let (ca, sa) = j.twist.unwrap_or((1.0, 0.0));
+            DhRot {
+                ca,
+                sa,
+                c,
+                s: j.axis[2] * s,
             }
-            (true, false) => {
-                self.passes::<true, false>(rotation, dq, dq_r, ddq_r, params, sigma, tau, grad)
+        };
+        let x = (dq, dq_r, ddq_r, params, sigma);
+        match (self.z_axes, w_from_v, dh) {
+            (true, true, true) => {
+                self.passes::<true, true, _>(dh_rot, x.0, x.1, x.2, x.3, x.4, tau, grad)
             }
-            (false, true) => {
-                self.passes::<false, true>(rotation, dq, dq_r, ddq_r, params, sigma, tau, grad)
+            (true, false, true) => {
+                self.passes::<true, false, _>(dh_rot, x.0, x.1, x.2, x.3, x.4, tau, grad)
             }
-            (false, false) => {
-                self.passes::<false, false>(rotation, dq, dq_r, ddq_r, params, sigma, tau, grad)
+            (true, true, false) => {
+                self.passes::<true, true, _>(matrix, x.0, x.1, x.2, x.3, x.4, tau, grad)
+            }
+            (true, false, false) => {
+                self.passes::<true, false, _>(matrix, x.0, x.1, x.2, x.3, x.4, tau, grad)
+            }
+            (false, true, _) => {
+                self.passes::<false, true, _>(matrix, x.0, x.1, x.2, x.3, x.4, tau, grad)
+            }
+            (false, false, _) => {
+                self.passes::<false, false, _>(matrix, x.0, x.1, x.2, x.3, x.4, tau, grad)
             }
         }
     }

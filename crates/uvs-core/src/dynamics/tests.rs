@@ -1177,6 +1177,13 @@ fn slotine_li_kernel_equals_the_fused_pass_and_the_explicit_regressor() {
     assert!(!SlotineLiKernel::<4>::new(&oblique(), &sign)
         .unwrap()
         .axis_specialised());
+    // The Gen3's tree rotations are rotations about x (twists 0, ±π/2, π): the DH path.
+    assert!(SlotineLiKernel::<4>::new(&gen3_reduced(GEN3), &sign)
+        .unwrap()
+        .dh_specialised());
+    assert!(SlotineLiKernel::<7>::new(&gen3(), &[1.0; 7])
+        .unwrap()
+        .dh_specialised());
     let mut rng = Rng(0x0bad_cafe_1234_5678);
     let mut worst = 0.0f64;
     for model in models_with_random_params(&mut rng) {
@@ -1221,11 +1228,12 @@ fn slotine_li_kernel_takes_w_from_the_velocities_only_for_the_velocity_error() {
             ));
             let (mut t1, mut g1) = ([0.0; 4], vec![0.0; 40]);
             let (mut t0, mut g0) = ([0.0; 4], vec![0.0; 40]);
-            kernel.torque_and_gradient_forced_w(
-                true, &q, &dq, &dqr, &ddqr, &p, &sig, &mut t1, &mut g1,
+            let dh = kernel.dh_specialised();
+            kernel.torque_and_gradient_forced(
+                true, dh, &q, &dq, &dqr, &ddqr, &p, &sig, &mut t1, &mut g1,
             );
-            kernel.torque_and_gradient_forced_w(
-                false, &q, &dq, &dqr, &ddqr, &p, &sig, &mut t0, &mut g0,
+            kernel.torque_and_gradient_forced(
+                false, dh, &q, &dq, &dqr, &ddqr, &p, &sig, &mut t0, &mut g0,
             );
             assert_eq!(t1, t0);
             worst = worst.max(rel_err(&g1, &g0));
@@ -1239,6 +1247,55 @@ fn slotine_li_kernel_takes_w_from_the_velocities_only_for_the_velocity_error() {
         eprintln!("w from v: worst relative {worst:e}");
         assert!(worst <= 1e-12, "{worst:e}");
     }
+}
+
+/// The DH path (joint rotations applied as `Rx(α) Rz(q)`) gives the assembled matrices' `τ` and
+/// `Yᵀσ` to ≤ 1e-13 relative on the Gen3 chains (4 and 7 joints, with and without a sign map),
+/// both `W` choices; a tree rotation that is not about x (the oblique arm, and a Gen3 whose
+/// first twist is perturbed by one ulp off the x-rotation form) turns the DH path off.
+#[test]
+fn slotine_li_kernel_dh_path_equals_the_matrix_path() {
+    fn run<const N: usize>(model: &Model, sign: &[f64; N], rng: &mut Rng) -> f64 {
+        let kernel = SlotineLiKernel::<N>::new(model, sign).unwrap();
+        assert!(kernel.dh_specialised());
+        let p: Vec<f64> = model
+            .parameters()
+            .iter()
+            .map(|x| x * (1.0 + 0.3 * rng.uniform(-1.0, 1.0)))
+            .collect();
+        let mut worst = 0.0f64;
+        for k in 0..200 {
+            let v = |r: &mut Rng, s: f64| -> [f64; N] { r.vec(N, s).try_into().unwrap() };
+            let (q, dq, dqr, ddqr) = (v(rng, 3.0), v(rng, 2.0), v(rng, 2.0), v(rng, 4.0));
+            let sig: [f64; N] = std::array::from_fn(|i| dq[i] - dqr[i]);
+            let w_from_v = k % 2 == 0;
+            let (mut t1, mut g1) = ([0.0; N], vec![0.0; 10 * N]);
+            let (mut t0, mut g0) = ([0.0; N], vec![0.0; 10 * N]);
+            kernel.torque_and_gradient_forced(
+                w_from_v, true, &q, &dq, &dqr, &ddqr, &p, &sig, &mut t1, &mut g1,
+            );
+            kernel.torque_and_gradient_forced(
+                w_from_v, false, &q, &dq, &dqr, &ddqr, &p, &sig, &mut t0, &mut g0,
+            );
+            worst = worst.max(rel_err(&t1, &t0)).max(rel_err(&g1, &g0));
+        }
+        worst
+    }
+    let mut rng = Rng(0xd4_7a15);
+    let w4 = run::<4>(&gen3_reduced(GEN3), &[1.0, -1.0, 1.0, -1.0], &mut rng);
+    let w4s = run::<4>(&gen3_reduced(GEN3), &[1.0; 4], &mut rng);
+    let w7 = run::<7>(&gen3(), &[1.0; 7], &mut rng);
+    eprintln!("DH path vs matrices: worst relative {w4:e} {w4s:e} {w7:e}");
+    assert!(w4.max(w4s).max(w7) <= 1e-13, "{w4:e} {w4s:e} {w7:e}");
+    assert!(!SlotineLiKernel::<4>::new(&oblique(), &[1.0; 4])
+        .unwrap()
+        .dh_specialised());
+    let mut m = gen3_reduced(GEN3);
+    let r = &mut m.x_tree[0].r;
+    r[(1, 2)] = f64::from_bits(r[(1, 2)].to_bits() + 1);
+    assert!(!SlotineLiKernel::<4>::new(&m, &[1.0; 4])
+        .unwrap()
+        .dh_specialised());
 }
 
 /// The kernel refuses what the slice-based pass refuses, with the same error, and writes

@@ -137,10 +137,36 @@ pub fn leite_part(th: &ProjParams, axis: OpticalAxis) -> (Vector6<f64>, Vector3<
     (a, z)
 }
 
-/// R17: Table 1's `J⊥ = [N_x; N_y] ∂φ/∂θ` and `J_z = wᵀ ∂φ/∂θ` of the projective model.
+/// R17: Table 1's `J⊥ = [N_x; N_y] ∂φ/∂θ` and `J_z = wᵀ ∂φ/∂θ` of the projective model, the
+/// product `Θᵀ ∂φ/∂θ` ([`regressor_phi_jacobian`]) in closed form. With `Θ_{j}` output k's
+/// coefficient of φ's term j and, for the three angles `x ∈ {θ2, θ2−θ4, θ2−θ4−θ6}` of §1.1 with
+/// coefficients `(Θ_a, Θ_b, Θ_c)` of `(c1 sin x, s1 sin x, cos x)`:
+/// `T_x = (Θ_a c1 + Θ_b s1) cos x − Θ_c sin x` (the derivative of those three terms in x), the
+/// columns are `∂/∂θ1 = Σ_x (Θ_b c1 − Θ_a s1) sin x`, `∂/∂θ2 = T_2 + T_24 + T_246`,
+/// `∂/∂θ4 = −(T_24 + T_246)`, `∂/∂θ6 = −T_246` (each `x` is `θ2 − …`): a third of the product's
+/// flops and none on its 18 zero entries (test `closed_form_jacobians_equal_the_product`).
 pub fn projective_jacobians(th: &ProjParams, t: &Trig) -> (Matrix2x4<f64>, RowVector4<f64>) {
-    let j = th.transpose() * regressor_phi_jacobian(t);
-    (j.fixed_rows::<2>(0).into_owned(), j.row(2).into_owned())
+    let sx = [t.s2, t.s24, t.s246];
+    let cx = [t.c2, t.c24, t.c246];
+    let mut j = [[0.0; 4]; 3];
+    for (k, row) in j.iter_mut().enumerate() {
+        let c = th.column(k);
+        let mut d1 = 0.0;
+        let mut tx = [0.0; 3];
+        for x in 0..3 {
+            let (ta, tb, tc) = (c[x], c[3 + x], c[6 + x]);
+            d1 += (tb * t.c1 - ta * t.s1) * sx[x];
+            tx[x] = (ta * t.c1 + tb * t.s1) * cx[x] - tc * sx[x];
+        }
+        let t46 = tx[1] + tx[2];
+        *row = [d1, tx[0] + t46, -t46, -tx[2]];
+    }
+    (
+        Matrix2x4::new(
+            j[0][0], j[0][1], j[0][2], j[0][3], j[1][0], j[1][1], j[1][2], j[1][3],
+        ),
+        RowVector4::new(j[2][0], j[2][1], j[2][2], j[2][3]),
+    )
 }
 
 /// R17: the measured outputs `y = [(p_x − o_cx)w, (p_y − o_cy)w, w]`, `w = a_v^{-1/2}` of a
@@ -350,6 +376,30 @@ mod tests {
                 for r in 0..N_PHI {
                     assert!((fd[r] - d[(r, c)]).abs() < 1e-8, "row {r} col {c}");
                 }
+            }
+        }
+    }
+
+    /// The closed form of `projective_jacobians` equals the product `Θᵀ ∂φ/∂θ` it stands for,
+    /// on random parameters and angles (to rounding of the product's sums).
+    #[test]
+    fn closed_form_jacobians_equal_the_product() {
+        let mut rng = Lcg(17);
+        for _ in 0..200 {
+            let th = random_theta(&mut rng);
+            let t = Trig::new(&th);
+            let p = ProjParams::from_fn(|_, _| rng.range(-2.0, 2.0));
+            let prod = p.transpose() * regressor_phi_jacobian(&t);
+            let (jp, jz) = projective_jacobians(&p, &t);
+            let scale = p.norm();
+            for c in 0..4 {
+                for r in 0..2 {
+                    assert!(
+                        (jp[(r, c)] - prod[(r, c)]).abs() <= 1e-14 * scale,
+                        "{r} {c}"
+                    );
+                }
+                assert!((jz[c] - prod[(2, c)]).abs() <= 1e-14 * scale, "z {c}");
             }
         }
     }

@@ -43,6 +43,7 @@ use super::{
 use crate::camera::OpticalAxis;
 use crate::control::servo::Events;
 use crate::control::{saturate, SlotineLiRegressor};
+use crate::error::all_finite;
 use crate::gen3::Trig;
 use crate::leite::{
     feature_jacobian, j_perp_trig, j_z_trig, y_bar_perp_from, y_bar_z_from, y_perp_trig, y_z_trig,
@@ -430,7 +431,7 @@ fn scaled_damped_pinv_with(
     lambda_rel: f64,
     allow_jacobi: bool,
 ) -> Option<(Matrix4x3<f64>, Matrix4<f64>, f64)> {
-    if !(a_v.is_finite() && a_v > 0.0) || j_v.as_slice().iter().any(|v| !v.is_finite()) {
+    if !(a_v.is_finite() && a_v > 0.0) || !all_finite(j_v.as_slice()) {
         return None;
     }
     let d = Vector3::new(1.0, 1.0, 0.5 / a_v.sqrt());
@@ -439,7 +440,7 @@ fn scaled_damped_pinv_with(
         js[(2, c)] *= d[2];
     }
     let jjt: Matrix3<f64> = js * js.transpose();
-    if jjt.iter().any(|v| !v.is_finite()) {
+    if !all_finite(jjt.as_slice()) {
         return None;
     }
     // ‖J_s J_sᵀ‖_F bounds σ_max² from above (σ_max² ≤ ‖·‖_F ≤ √3 σ_max²).
@@ -482,15 +483,8 @@ fn scaled_damped_pinv_with(
     for r in 0..4 {
         out[(r, 2)] *= d[2];
     }
-    for v in out.iter() {
-        if !v.is_finite() {
-            return None;
-        }
-    }
-    for v in proj.iter() {
-        if !v.is_finite() {
-            return None;
-        }
+    if !(all_finite(out.as_slice()) && all_finite(proj.as_slice())) {
+        return None;
     }
     Some((out, proj, lambda2))
 }
@@ -1221,7 +1215,7 @@ impl<R: SlotineLiRegressor<4>> LeiteController<R> {
                         d_a_z += sigma_modification(rg.sigma_mod, &st.a_z, &rs.a_z0);
                     }
                     (d_a_perp, d_a_z) = link_subspace_rates(&d_a_perp, &d_a_z, &rg.link_shape);
-                    if u.iter().all(|x| x.is_finite()) {
+                    if all_finite(u.as_slice()) {
                         st.u = u;
                     } else {
                         hold = true;
@@ -1259,7 +1253,7 @@ impl<R: SlotineLiRegressor<4>> LeiteController<R> {
             &g.k_d,
             &mut self.grad,
         ) {
-            Ok(t) if t.iter().all(|v| v.is_finite()) => t,
+            Ok(t) if all_finite(t.as_slice()) => t,
             _ => {
                 // Non-finite torque: damping only, no dynamics adaptation this period.
                 rs.events.hold_steps += 1;
@@ -1274,12 +1268,12 @@ impl<R: SlotineLiRegressor<4>> LeiteController<R> {
 
         // Explicit Euler, then projection (R4); non-finite updates are discarded.
         let ph = st.p_hat_xy + d_p_hat * dt;
-        if ph.iter().all(|v| v.is_finite()) {
+        if all_finite(ph.as_slice()) {
             st.p_hat_xy = ph;
         }
         let ap = st.a_perp + d_a_perp * dt;
         let az = st.a_z + d_a_z * dt;
-        if table1 && ap.iter().chain(az.iter()).all(|v| v.is_finite()) {
+        if table1 && all_finite(ap.as_slice()) && all_finite(az.as_slice()) {
             let (pp, pz) = rs.set.project(&ap, &az);
             if pp != ap || pz != az {
                 rs.events.projection_steps += 1;
@@ -1288,7 +1282,7 @@ impl<R: SlotineLiRegressor<4>> LeiteController<R> {
             st.a_z = pz;
         }
         if !hold && st.vision_ok {
-            let ok = self.grad.iter().all(|v| v.is_finite());
+            let ok = all_finite(&self.grad);
             if ok {
                 for ((a, gr), gam) in st
                     .a_d
@@ -1305,7 +1299,7 @@ impl<R: SlotineLiRegressor<4>> LeiteController<R> {
         } else {
             st.u
         };
-        if dq_r_next.iter().all(|v| v.is_finite()) {
+        if all_finite(dq_r_next.as_slice()) {
             st.dq_r = dq_r_next;
         } else {
             st.dq_r = Vector4::zeros();
