@@ -431,7 +431,7 @@ fn scaled_damped_pinv_with(
     lambda_rel: f64,
     allow_jacobi: bool,
 ) -> Option<(Matrix4x3<f64>, Matrix4<f64>, f64)> {
-    if !(a_v.is_finite() && a_v > 0.0) || !all_finite(j_v.as_slice()) {
+    if !(a_v.is_finite() && a_v > 0.0 && all_finite(j_v.as_slice())) {
         return None;
     }
     let d = Vector3::new(1.0, 1.0, 0.5 / a_v.sqrt());
