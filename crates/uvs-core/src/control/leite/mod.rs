@@ -162,15 +162,19 @@ impl LeiteGains {
             || r.velocity_ratio > 1.0
             || r.joint_velocity.iter().any(|v| v.is_nan() || *v <= 0.0)
             || r.link_shape.iter().any(|v| !v.is_finite() || *v < 0.0)
-            || r.joint_limits
-                .iter()
-                .any(|[lo, hi]| lo.is_nan() || hi.is_nan() || lo > hi)
+            || r.joint_limits.iter().any(|[lo, hi]| {
+                lo.is_nan()
+                    || hi.is_nan()
+                    || lo > hi
+                    || *lo == f64::INFINITY
+                    || *hi == f64::NEG_INFINITY
+            })
         {
             return Err(UvsError::Domain {
                 arg: "gains.robust",
                 reason: "robust gains must be non-negative, param_ratio > 1, pinv_eps_rel > 0, \
                          integral_limit > 0, velocity_ratio <= 1, joint velocity limits > 0, \
-                         joint limits lo <= hi",
+                         joint limits lo <= hi (lo < +inf, hi > -inf)",
             });
         }
         Ok(())

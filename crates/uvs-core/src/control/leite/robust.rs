@@ -258,7 +258,8 @@ pub fn link_subspace_rates(
 /// `u_i ≥ −k_d (θ_i − θ_lo − d_s)` (Faverjon–Tournassoud's velocity damper: the distance to
 /// `θ_hi − d_s` decays at most exponentially, at rate `k_d`, so it is never crossed by a
 /// tracked command; past it the bound turns negative and pushes back). `k_d = 0` or no limit:
-/// `(−∞, +∞)`. Always `lo_i ≤ hi_i`.
+/// `(−∞, +∞)`. Always `lo_i ≤ hi_i`. Limits `lo < +∞`, `hi > −∞` and a finite margin, as
+/// [`super::LeiteGains::validate`] requires.
 pub fn damper_bounds(
     theta: &Vector4<f64>,
     limits: &[[f64; 2]; 4],
@@ -271,12 +272,12 @@ pub fn damper_bounds(
     }
     for i in 0..4 {
         let [lo, hi] = limits[i];
-        if hi.is_finite() {
-            b[i][1] = gain * (hi - margin - theta[i]);
-        }
-        if lo.is_finite() {
-            b[i][0] = -gain * (theta[i] - lo - margin);
-        }
+        // No test of the limits' finiteness: `hi = +∞` gives `+∞` and `lo = −∞` gives `−∞`
+        // (finite θ, margin and gain), the unbounded side.
+        b[i] = [
+            -gain * (theta[i] - lo - margin),
+            gain * (hi - margin - theta[i]),
+        ];
         if b[i][0] > b[i][1] {
             // A range narrower than 2 d_s: head for its middle.
             let mid = gain * (0.5 * (lo + hi) - theta[i]);
@@ -803,7 +804,8 @@ pub fn predict_features(
 
 /// R10 (theory.md § Robust, "R10 joint limits"): `q̇₀ = −k_l ∇H`,
 /// `H = Σ ½ pen_i²/m` with `pen_i` the depth of `θ_i` inside the margin `m` of its limits; the
-/// command adds `(I − Ĵ_v^†Ĵ_v) q̇₀` (null space of the image task).
+/// command adds `(I − Ĵ_v^†Ĵ_v) q̇₀` (null space of the image task). Limits `lo < +∞`, `hi > −∞`
+/// and a finite margin, as [`super::LeiteGains::validate`] requires.
 pub fn joint_limit_velocity(
     theta: &Vector4<f64>,
     limits: &[[f64; 2]; 4],
@@ -816,9 +818,10 @@ pub fn joint_limit_velocity(
     }
     for i in 0..4 {
         let [lo, hi] = limits[i];
-        if lo.is_finite() && theta[i] < lo + margin {
+        // An infinite limit never tests true (`θ < −∞ + m`, `θ > +∞ − m`): no finiteness test.
+        if theta[i] < lo + margin {
             v[i] = gain * (lo + margin - theta[i]) / margin;
-        } else if hi.is_finite() && theta[i] > hi - margin {
+        } else if theta[i] > hi - margin {
             v[i] = -gain * (theta[i] - (hi - margin)) / margin;
         }
     }
@@ -826,21 +829,25 @@ pub fn joint_limit_velocity(
 }
 
 /// R10: how deep the deepest joint is inside its limit margin, in `[0, 1]` (0 outside every
-/// margin, 1 at a limit): the weight `(1 − act)²` of the pitch task.
+/// margin, 1 at a limit): the weight `(1 − act)²` of the pitch task. Limits `lo < +∞`,
+/// `hi > −∞`, as [`super::LeiteGains::validate`] requires; 0 for a margin not in `(0, +∞)`.
 pub fn limit_activation(theta: &Vector4<f64>, limits: &[[f64; 2]; 4], margin: f64) -> f64 {
-    if !margin.is_finite() || margin <= 0.0 {
+    if !(margin > 0.0 && margin < f64::INFINITY) {
         return 0.0;
     }
     // The deepest penetration first, divided once: division by `margin > 0` is monotonic and
-    // correctly rounded, so max(x_i / m) = max(x_i) / m exactly.
+    // correctly rounded, so max(x_i / m) = max(x_i) / m exactly. An infinite limit gives −∞
+    // (no finiteness test); a NaN penetration is skipped, as `f64::max` skips it.
     let mut x = f64::NEG_INFINITY;
     for i in 0..4 {
         let [lo, hi] = limits[i];
-        if lo.is_finite() {
-            x = x.max(lo + margin - theta[i]);
+        let below = lo + margin - theta[i];
+        let above = theta[i] - (hi - margin);
+        if below > x {
+            x = below;
         }
-        if hi.is_finite() {
-            x = x.max(theta[i] - (hi - margin));
+        if above > x {
+            x = above;
         }
     }
     (x / margin).clamp(0.0, 1.0)
@@ -1867,6 +1874,61 @@ pub(super) mod tests {
         assert!(limit_activation(&th, &lim, 0.5) > 0.0);
         for m in [0.0, -0.1, f64::NAN, f64::INFINITY] {
             assert_eq!(limit_activation(&th, &lim, m), 0.0);
+        }
+    }
+
+    /// R10's and R15's per-joint terms without a finiteness test of the limits equal the
+    /// definitions that skip an infinite limit, bit for bit, on random angles, finite and
+    /// infinite limits (the domain `LeiteGains::validate` admits) and margins.
+    #[test]
+    fn limit_terms_equal_the_definitions_that_skip_infinite_limits() {
+        let mut rng = Lcg(0x5eed_11);
+        for k in 0..20_000 {
+            let theta = Vector4::from_fn(|_, _| rng.range(-3.5, 3.5));
+            let mut limits = [[0.0; 2]; 4];
+            for (i, l) in limits.iter_mut().enumerate() {
+                let lo = rng.range(-3.0, 0.2);
+                let hi = lo + rng.range(0.0, 4.0);
+                *l = match (k + i) % 4 {
+                    0 => [f64::NEG_INFINITY, hi],
+                    1 => [lo, f64::INFINITY],
+                    2 => [f64::NEG_INFINITY, f64::INFINITY],
+                    _ => [lo, hi],
+                };
+            }
+            let margin = 10f64.powf(rng.range(-3.0, 0.0));
+            let gain = rng.range(0.1, 5.0);
+            let mut jlv = Vector4::zeros();
+            let mut db = [[f64::NEG_INFINITY, f64::INFINITY]; 4];
+            for i in 0..4 {
+                let [lo, hi] = limits[i];
+                if lo.is_finite() && theta[i] < lo + margin {
+                    jlv[i] = gain * (lo + margin - theta[i]) / margin;
+                } else if hi.is_finite() && theta[i] > hi - margin {
+                    jlv[i] = -gain * (theta[i] - (hi - margin)) / margin;
+                }
+                if hi.is_finite() {
+                    db[i][1] = gain * (hi - margin - theta[i]);
+                }
+                if lo.is_finite() {
+                    db[i][0] = -gain * (theta[i] - lo - margin);
+                }
+                if db[i][0] > db[i][1] {
+                    let mid = gain * (0.5 * (lo + hi) - theta[i]);
+                    db[i] = [mid, mid];
+                }
+            }
+            let got = joint_limit_velocity(&theta, &limits, margin, gain);
+            assert!(
+                (0..4).all(|i| got[i].to_bits() == jlv[i].to_bits()),
+                "case {k}"
+            );
+            let got = damper_bounds(&theta, &limits, gain, margin);
+            for i in 0..4 {
+                for e in 0..2 {
+                    assert_eq!(got[i][e].to_bits(), db[i][e].to_bits(), "case {k} {i} {e}");
+                }
+            }
         }
     }
 

@@ -539,6 +539,22 @@ fn leite_gains_validate_rejects_each_rule() {
         |g, v| g.robust.joint_limits[3] = [0.0, v],
         &[f64::NAN],
     );
+    // An interval with no finite angle in it (R10's and R15's terms assume lo < +∞, hi > −∞).
+    check(
+        "robust.joint_limits lo = +inf",
+        |g, v| g.robust.joint_limits[1] = [v, v],
+        &[f64::INFINITY],
+    );
+    check(
+        "robust.joint_limits hi = -inf",
+        |g, v| g.robust.joint_limits[2] = [v, v],
+        &[f64::NEG_INFINITY],
+    );
+    // One infinite side is a valid (one-sided) range.
+    let mut g = gains();
+    g.robust.joint_limits[0] = [f64::NEG_INFINITY, 1.0];
+    g.robust.joint_limits[3] = [-1.0, f64::INFINITY];
+    assert!(g.validate(4).is_ok());
     // Γ_d of the wrong length.
     let mut g = gains();
     g.gamma_d = vec![1.0; 3];
