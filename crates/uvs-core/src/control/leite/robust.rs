@@ -1882,7 +1882,7 @@ pub(super) mod tests {
     /// infinite limits (the domain `LeiteGains::validate` admits) and margins.
     #[test]
     fn limit_terms_equal_the_definitions_that_skip_infinite_limits() {
-        let mut rng = Lcg(0x5eed_11);
+        let mut rng = Lcg(0x005e_ed11);
         for k in 0..20_000 {
             let theta = Vector4::from_fn(|_, _| rng.range(-3.5, 3.5));
             let mut limits = [[0.0; 2]; 4];
