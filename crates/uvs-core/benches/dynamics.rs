@@ -4,7 +4,7 @@ use criterion::{criterion_group, criterion_main, Criterion};
 use std::hint::black_box;
 use uvs_core::dynamics::{
     coriolis_matrix, forward_dynamics, gravity, mass_matrix, regressor, regressor_transpose_mul,
-    rnea, slotine_li, Data, Model,
+    rnea, slotine_li, Data, Model, SlotineLiKernel,
 };
 
 const GEN3: &str = include_str!("../../../python/uvs/robots/data/gen3.urdf");
@@ -85,6 +85,37 @@ fn benches(c: &mut Criterion) {
     .expect("gen3 reduced");
     bench_model(c, "gen3_7dof", &full);
     bench_model(c, "gen3_4dof", &reduced);
+    bench_kernel::<4>(c, "gen3_4dof", &reduced);
+    bench_kernel::<7>(c, "gen3_7dof", &full);
+}
+
+/// The fixed-size Slotine–Li kernel (τ = Yπ and Yᵀσ in one call, σ = q̇ − q̇_r as the laws
+/// form it), as the Leite and the point-feature laws call it each period.
+fn bench_kernel<const N: usize>(c: &mut Criterion, label: &str, model: &Model) {
+    let kernel = SlotineLiKernel::<N>::new(model, &[1.0; N]).expect("kernel");
+    let q: [f64; N] = std::array::from_fn(|i| 0.3 + 0.2 * i as f64);
+    let dq: [f64; N] = std::array::from_fn(|i| -0.5 + 0.15 * i as f64);
+    let dq_r: [f64; N] = std::array::from_fn(|i| 0.2 - 0.1 * i as f64);
+    let ddq_r: [f64; N] = std::array::from_fn(|i| 0.7 - 0.2 * i as f64);
+    let sigma: [f64; N] = std::array::from_fn(|i| dq[i] - dq_r[i]);
+    let params = model.parameters().to_vec();
+    let (mut tau, mut grad) = ([0.0; N], vec![0.0; 10 * N]);
+    c.bench_function(&format!("{label}/slotine_li_kernel"), |b| {
+        b.iter(|| {
+            kernel
+                .torque_and_gradient(
+                    black_box(&q),
+                    &dq,
+                    &dq_r,
+                    &ddq_r,
+                    &params,
+                    &sigma,
+                    &mut tau,
+                    &mut grad,
+                )
+                .expect("kernel")
+        })
+    });
 }
 
 criterion_group! {
