@@ -410,10 +410,10 @@ pub fn relative_adaptation_gains(
 /// inverse of a full-rank matrix). Returns `(J_s^† D, J_s^† J_s, λ²)`, or `None` when the
 /// Jacobian is not finite or zero.
 ///
-/// The eigenvalues are computed only when needed: when `J_s J_sᵀ − ε_rel²‖J_s J_sᵀ‖_F I` is
+/// The eigenvalues are computed only when needed: when `J_s J_sᵀ − ε_rel² tr(J_s J_sᵀ) I` is
 /// certainly positive definite ([`min_eigenvalue_at_least`]), `σ_min ≥ ε_rel σ_max` and λ² = 0
-/// without them. A floor of `10⁻¹²‖J_s J_sᵀ‖_F` on the diagonal keeps the inverse defined at an
-/// exact singularity.
+/// without them (`tr(J_s J_sᵀ) = ‖J_s‖_F² ≥ σ_max²`). A floor of `10⁻¹² tr(J_s J_sᵀ)` on the
+/// diagonal keeps the inverse defined at an exact singularity.
 pub fn scaled_damped_pinv(
     j_v: &Matrix3x4<f64>,
     a_v: f64,
@@ -444,14 +444,15 @@ fn scaled_damped_pinv_with(
     if !all_finite(jjt.as_slice()) {
         return None;
     }
-    // ‖J_s J_sᵀ‖_F bounds σ_max² from above (σ_max² ≤ ‖·‖_F ≤ √3 σ_max²).
-    let fro = jjt.norm();
-    if fro <= 0.0 {
+    // tr(J_s J_sᵀ) = ‖J_s‖_F² bounds σ_max² from above (σ_max² ≤ tr ≤ 3 σ_max²), without the
+    // square root of ‖J_s J_sᵀ‖_F (on the step's critical path).
+    let tr = jjt.trace();
+    if tr <= 0.0 {
         return None;
     }
-    let certified = min_eigenvalue_at_least(&jjt, (eps_rel * eps_rel + 32.0 * f64::EPSILON) * fro);
+    let certified = min_eigenvalue_at_least(&jjt, (eps_rel * eps_rel + 32.0 * f64::EPSILON) * tr);
     let lambda2 = if allow_jacobi && certified {
-        // σ_min² ≥ ε_rel² ‖·‖_F ≥ ε_rel² σ_max²: not damped, no eigenvalues needed.
+        // σ_min² ≥ ε_rel² tr ≥ ε_rel² σ_max²: not damped, no eigenvalues needed.
         0.0
     } else {
         let eig = if allow_jacobi {
@@ -475,8 +476,8 @@ fn scaled_damped_pinv_with(
             lambda_rel * lambda_rel * smax2 * (1.0 - (ratio / eps_rel).powi(2))
         }
     };
-    // The floor is relative to ‖J_s J_sᵀ‖_F (within √3 of σ_max²).
-    let reg = jjt + Matrix3::identity() * (lambda2 + 1e-12 * fro);
+    // The floor is relative to tr(J_s J_sᵀ) (within 3 of σ_max²).
+    let reg = jjt + Matrix3::identity() * (lambda2 + 1e-12 * tr);
     let inv = symmetric_inverse_3x3(&reg)?;
     let pinv_s = js.transpose() * inv;
     let proj = pinv_s * js;
@@ -525,16 +526,19 @@ fn symmetric_inverse_3x3(a: &Matrix3<f64>) -> Option<Matrix3<f64>> {
 /// Whether `a − cI` (`a` symmetric 3×3) has positive LDLᵀ pivots, i.e. is positive definite:
 /// the smallest eigenvalue of `a` exceeds `c`. The pivots carry rounding of a few `ε‖a‖`, so a
 /// caller that needs a certain bound adds that margin to `c` ([`scaled_damped_pinv`] adds
-/// `32ε‖a‖_F`). Two divisions, no square root, no eigenvalues.
+/// `32ε‖a‖_F`). One division (the first pivot's reciprocal), no square root, no eigenvalues.
 fn min_eigenvalue_at_least(a: &Matrix3<f64>, c: f64) -> bool {
     // `x > 0.0` is false for NaN too: a non-finite pivot is never certified.
     let d0 = a[(0, 0)] - c;
     let (a10, a20) = (a[(1, 0)], a[(2, 0)]);
-    let (l10, l20) = (a10 / d0, a20 / d0);
+    let r0 = 1.0 / d0;
+    let (l10, l20) = (a10 * r0, a20 * r0);
     let d1 = a[(1, 1)] - c - l10 * a10;
     let a21 = a[(2, 1)] - l20 * a10;
-    let d2 = a[(2, 2)] - c - l20 * a20 - a21 * a21 / d1;
-    d0 > 0.0 && d1 > 0.0 && d2 > 0.0
+    // The last pivot `d2 = e2 − a21²/d1` is positive, for `d1 > 0`, exactly when
+    // `d1 e2 > a21²`: no second division on the step's critical path.
+    let e2 = a[(2, 2)] - c - l20 * a20;
+    d0 > 0.0 && d1 > 0.0 && d1 * e2 > a21 * a21
 }
 
 /// The eigenvalues (unordered) of a symmetric 3×3 matrix by cyclic Jacobi rotations
@@ -1731,12 +1735,12 @@ pub(super) mod tests {
             );
         }
         let (s1, s2, s3) = (10.0f64, 5.0f64, 1e-7f64);
-        let fro = (s1.powi(4) + s2.powi(4) + s3.powi(4)).sqrt();
+        let tr = s1 * s1 + s2 * s2 + s3 * s3;
         let jm = j(s1, s2, s3);
         let (p, _, l2) = scaled_damped_pinv(&jm, 0.25, eps, 0.0).unwrap();
         assert_eq!(l2, 0.0);
         let e = (jm * p)[(2, 2)];
-        let want = s3 * s3 / (s3 * s3 + 1e-12 * fro);
+        let want = s3 * s3 / (s3 * s3 + 1e-12 * tr);
         assert!((e - want).abs() <= 1e-6 * want, "{e} vs {want}");
     }
 
