@@ -84,6 +84,15 @@ pub type JointVector = SVector<f64, N_MAX>;
 /// Stacked image-space vector (2k used).
 pub type ImageVector = SVector<f64, R_MAX>;
 
+/// `v.is_finite() && v > 0.0` as one integer comparison: the positive finite doubles are
+/// exactly the bit patterns `1 ..= f64::MAX.to_bits()` (`+0`, the negatives, the infinities and
+/// every NaN fall outside). LLVM expands the float form into some twenty instructions of class
+/// tests (test: `positive_finite_is_the_float_test_on_every_class`).
+#[inline(always)]
+pub(crate) fn positive_finite(v: f64) -> bool {
+    v.to_bits().wrapping_sub(1) < f64::MAX.to_bits()
+}
+
 /// The runtime sizes: `k` feature points, `n` joints.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Dims {

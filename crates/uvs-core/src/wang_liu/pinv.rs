@@ -25,7 +25,7 @@
 
 use nalgebra::{SMatrix, SVector, SymmetricEigen};
 
-use super::{Dims, ImageVector, JointVector, PinvMatrix, QMatrix, N_MAX, R_MAX};
+use super::{positive_finite, Dims, ImageVector, JointVector, PinvMatrix, QMatrix, N_MAX, R_MAX};
 use crate::error::{Result, UvsError};
 
 /// Largest rank of `Q̂` for points on one rigid link (the dimension of a twist).
@@ -157,7 +157,7 @@ fn cholesky_shifted_block<const M: usize>(
         for k in 0..j {
             d -= l[(j, k)] * l[(j, k)];
         }
-        if !d.is_finite() || d <= 0.0 {
+        if !positive_finite(d) {
             return false;
         }
         let djj = d.sqrt();
@@ -274,8 +274,14 @@ pub struct Pinv {
     fast: bool,
     /// The lower Cholesky factor of the used Gram block (valid when `fast`).
     chol: SMatrix<f64, N_MAX, N_MAX>,
-    /// The padded Gram matrix of the last factorisation (for [`Pinv::sigma_ratio`] after the
-    /// fast path, which computes no eigenvalues).
+    /// Workspace of the padded Gram matrix (see [`Pinv::factor_with`]).
+    work: SMatrix<f64, N_MAX, N_MAX>,
+    /// Workspace of the band test's shifted factor (each entry it reads was written first, so
+    /// it is not cleared between factorisations).
+    band: SMatrix<f64, N_MAX, N_MAX>,
+    /// The used columns of the padded Gram matrix of the last fast factorisation (for
+    /// [`Pinv::sigma_ratio`], which computes no eigenvalues on that path; only the used block
+    /// is read).
     gram: SMatrix<f64, N_MAX, N_MAX>,
     evals: SVector<f64, N_MAX>,
     evecs: SMatrix<f64, N_MAX, N_MAX>,
@@ -301,6 +307,8 @@ impl Pinv {
         Self {
             fast: false,
             chol: SMatrix::zeros(),
+            work: SMatrix::zeros(),
+            band: SMatrix::zeros(),
             gram: SMatrix::zeros(),
             evals: SVector::zeros(),
             evecs: SMatrix::zeros(),
@@ -338,22 +346,25 @@ impl Pinv {
         let n = dims.n();
         let tall = rows >= n;
         let m = if tall { n } else { rows };
-        let mut g = SMatrix::<f64, N_MAX, N_MAX>::zeros();
+        // The padded Gram matrix, in the workspace: its used block and padding diagonal are
+        // written below, and nothing reads its other entries (the Cholesky factors read the
+        // used block, `gram_eigen` the block and the diagonal), so it is not cleared.
+        let g = &mut self.work;
         match m {
             0 => {}
-            1 => gram_block::<1>(q, rows, n, tall, &mut g),
-            2 => gram_block::<2>(q, rows, n, tall, &mut g),
-            3 => gram_block::<3>(q, rows, n, tall, &mut g),
-            4 => gram_block::<4>(q, rows, n, tall, &mut g),
-            5 => gram_block::<5>(q, rows, n, tall, &mut g),
-            6 => gram_block::<6>(q, rows, n, tall, &mut g),
-            _ => gram_block::<N_MAX>(q, rows, n, tall, &mut g),
+            1 => gram_block::<1>(q, rows, n, tall, g),
+            2 => gram_block::<2>(q, rows, n, tall, g),
+            3 => gram_block::<3>(q, rows, n, tall, g),
+            4 => gram_block::<4>(q, rows, n, tall, g),
+            5 => gram_block::<5>(q, rows, n, tall, g),
+            6 => gram_block::<6>(q, rows, n, tall, g),
+            _ => gram_block::<N_MAX>(q, rows, n, tall, g),
         }
         let mut trace = 0.0;
         for a in 0..m {
             trace += g[(a, a)];
         }
-        if !trace.is_finite() || trace <= 0.0 {
+        if !positive_finite(trace) {
             return Err(UvsError::Singular {
                 what: "estimated image Jacobian Q is zero or not finite",
             });
@@ -365,12 +376,12 @@ impl Pinv {
         }
         if allow_fast && m >= 3 {
             let shift = (cfg.damping_band * cfg.damping_band + BAND_TEST_MARGIN) * trace;
-            let mut scratch = SMatrix::<f64, N_MAX, N_MAX>::zeros();
-            if cholesky_shifted(&g, m, shift, &mut scratch)
-                && cholesky_shifted(&g, m, 0.0, &mut self.chol)
+            if cholesky_shifted(g, m, shift, &mut self.band)
+                && cholesky_shifted(g, m, 0.0, &mut self.chol)
             {
                 self.fast = true;
-                self.gram = g;
+                // The used columns only: `sigma_ratio` reads the used block, nothing else.
+                self.gram.as_mut_slice()[..N_MAX * m].copy_from_slice(&g.as_slice()[..N_MAX * m]);
                 self.mu2 = 0.0;
                 self.dropped = [false; N_MAX];
                 self.m = m;
@@ -382,7 +393,7 @@ impl Pinv {
             }
         }
         self.fast = false;
-        let eig = gram_eigen(&g, m)?;
+        let eig = gram_eigen(g, m)?;
         // The eigen-directions of the used block, and which of them the structural rank drops.
         let mut used = [false; N_MAX];
         let mut dropped = [false; N_MAX];

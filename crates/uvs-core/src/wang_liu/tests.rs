@@ -1082,3 +1082,42 @@ fn regressor_scaled_gamma_normalises_the_w_columns() {
     assert!(gamma_from_regressor_scale(&s.x, &s.y[..2], 1.0).is_err());
     assert!(gamma_from_regressor_scale(&[Vector3::zeros()], &[Vector2::zeros()], 1.0).is_err());
 }
+
+/// [`positive_finite`] is `v.is_finite() && v > 0.0` on every class of `f64` (zeros of both
+/// signs, subnormals, the extremes and their neighbours, infinities, NaNs of both signs with
+/// payloads) and on 100,000 random bit patterns.
+#[test]
+fn positive_finite_is_the_float_test_on_every_class() {
+    let classes = [
+        0.0,
+        -0.0,
+        f64::MIN_POSITIVE,
+        f64::from_bits(1),
+        f64::from_bits(2),
+        -f64::from_bits(1),
+        f64::from_bits(0x000f_ffff_ffff_ffff),
+        -f64::from_bits(0x000f_ffff_ffff_ffff),
+        1.0,
+        -3.5,
+        f64::MAX,
+        f64::from_bits(f64::MAX.to_bits() - 1),
+        f64::MIN,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::NAN,
+        -f64::NAN,
+        f64::from_bits(0x7ff0_0000_0000_0001),
+        f64::from_bits(0x7fff_ffff_ffff_ffff),
+        f64::from_bits(0xfff8_dead_beef_0001),
+        f64::from_bits(u64::MAX),
+    ];
+    let want = |v: f64| v.is_finite() && v > 0.0;
+    for c in classes {
+        assert_eq!(positive_finite(c), want(c), "{c:?} ({:#x})", c.to_bits());
+    }
+    let mut rng = Rng(0x05ee_d0ff_1a7e);
+    for _ in 0..100_000 {
+        let v = f64::from_bits(rng.u64());
+        assert_eq!(positive_finite(v), want(v), "{:#x}", v.to_bits());
+    }
+}
