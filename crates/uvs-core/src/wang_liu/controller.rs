@@ -22,9 +22,9 @@
 use nalgebra::{SMatrix, Vector2, Vector3};
 
 use super::kernels::{
-    adaptive_rate, bracket_regressor, combined_matrix_q, depth, depth_weighted_sliding,
-    image_error, image_feedback_torque, image_sliding, projection_error, projection_error_term,
-    reference_image_velocity, regressor_w,
+    adaptive_rate, bracket_regressor, combined_matrix_q, combined_matrix_q_block, depth,
+    depth_weighted_sliding, image_error, image_feedback_torque, image_sliding, projection_error,
+    projection_error_term, reference_image_velocity,
 };
 use super::pinv::{Pinv, PinvConfig};
 use super::potential::{
@@ -209,16 +209,7 @@ impl InformationFilter {
         gamma: &Theta,
         p: &RobustParams,
     ) -> Option<Theta> {
-        let mut info = SMatrix::<f64, N_THETA, N_THETA>::zeros();
-        let mut g = Theta::zeros();
-        let mut e2 = 0.0;
-        for (xi, yi) in x.iter().zip(y.iter()) {
-            let w = regressor_w(xi, yi);
-            let e = projection_error(th, m34, xi, yi);
-            info += w.transpose() * w;
-            g += w.transpose() * e;
-            e2 += e.norm_squared();
-        }
+        let (info, g, e2) = frame_information(th, m34, x, y);
         if self.chol.is_none() {
             let gp = prior_metric(gamma, p);
             let tg: f64 = gp.iter().sum();
@@ -289,6 +280,65 @@ impl InformationFilter {
         }
         moved
     }
+}
+
+/// Robust law, the information of one frame (`docs/theory.md`, R9): `(Σ WᵢᵀWᵢ, Σ Wᵢᵀeᵢ,
+/// Σ ‖eᵢ‖²)` over the points, with `Wᵢ` the regressor of eq. (31)
+/// ([`regressor_w`](super::kernels::regressor_w)) and `eᵢ`
+/// the projection error of eq. (28) ([`projection_error`]).
+///
+/// `Wᵢ = −D([xᵢ; 1], yᵢ)` has the rows `[−ū, 0₄, y₀x̄]` and `[0₄, −ū, y₁x̄]` (`ū = [xᵢ; 1]`,
+/// `x̄ = xᵢ`), so only the products of its non-zero entries are formed, each from the entries
+/// `regressor_w` stores and in the order of the dense products (`Σ_r W[r,a] W[r,b]`, r = 0, 1);
+/// the dense products only add exact zeros, which change nothing in sums that start at `+0`
+/// (such a sum is never `−0`). The same values, bit for bit, as `Σ WᵀW`, `Σ Wᵀe` (test:
+/// `frame_information_is_the_dense_products`).
+pub(crate) fn frame_information(
+    th: &Theta,
+    m34: f64,
+    x: &[Vector3<f64>],
+    y: &[Vector2<f64>],
+) -> (SMatrix<f64, N_THETA, N_THETA>, Theta, f64) {
+    let mut info = SMatrix::<f64, N_THETA, N_THETA>::zeros();
+    let mut g = Theta::zeros();
+    let mut e2 = 0.0;
+    for (xi, yi) in x.iter().zip(y.iter()) {
+        let e = projection_error(th, m34, xi, yi);
+        // W's non-zero entries, computed as `regressor_w` computes them: `−ū` (columns 0–3 of
+        // row 0 and 4–7 of row 1) and `−(−y_r x̄)` (columns 8–10 of row r).
+        let u = [-xi[0], -xi[1], -xi[2], -1.0];
+        let mut c0 = [0.0; 3];
+        let mut c1 = [0.0; 3];
+        for c in 0..3 {
+            c0[c] = -(-yi[0] * xi[c]);
+            c1[c] = -(-yi[1] * xi[c]);
+        }
+        for a in 0..4 {
+            for b in 0..4 {
+                let p = u[a] * u[b];
+                info[(a, b)] += p;
+                info[(4 + a, 4 + b)] += p;
+            }
+            for b in 0..3 {
+                let p0 = u[a] * c0[b];
+                let p1 = u[a] * c1[b];
+                info[(a, 8 + b)] += p0;
+                info[(8 + b, a)] += p0;
+                info[(4 + a, 8 + b)] += p1;
+                info[(8 + b, 4 + a)] += p1;
+            }
+            g[a] += u[a] * e[0];
+            g[4 + a] += u[a] * e[1];
+        }
+        for a in 0..3 {
+            for b in 0..3 {
+                info[(8 + a, 8 + b)] += c0[a] * c0[b] + c1[a] * c1[b];
+            }
+            g[8 + a] += c0[a] * e[0] + c1[a] * e[1];
+        }
+        e2 += e.norm_squared();
+    }
+    (info, g, e2)
 }
 
 /// Robust law, the prior metric `Γ'` of the information filter (R9a): `Γ` with the entries
@@ -653,6 +703,24 @@ pub fn nominal_references_floored(
     depth_floor: f64,
     d: &mut NominalReferences,
 ) -> Result<bool> {
+    references(th, m34, lambda, inp, dims, pinv_cfg, depth_floor, d, true)
+}
+
+/// [`nominal_references_floored`]; `clear_q = false` writes only the used 2k×n block of
+/// `d.q_hat` (for [`WangLiu`]'s own data, whose other entries stay zero: its sizes are fixed
+/// and nothing else writes there).
+#[allow(clippy::too_many_arguments)]
+fn references(
+    th: &Theta,
+    m34: f64,
+    lambda: f64,
+    inp: &StepInput<'_>,
+    dims: Dims,
+    pinv_cfg: &PinvConfig,
+    depth_floor: f64,
+    d: &mut NominalReferences,
+    clear_q: bool,
+) -> Result<bool> {
     let (k, n) = (dims.k(), dims.n());
     let mut floored = false;
     d.qdot.as_mut_slice().fill(0.0);
@@ -682,7 +750,11 @@ pub fn nominal_references_floored(
         d.z_r[2 * i] = zi[0];
         d.z_r[2 * i + 1] = zi[1];
     }
-    combined_matrix_q(th, m34, inp.y, inp.jacobians, dims, &mut d.q_hat)?;
+    if clear_q {
+        combined_matrix_q(th, m34, inp.y, inp.jacobians, dims, &mut d.q_hat)?;
+    } else {
+        combined_matrix_q_block(th, m34, inp.y, inp.jacobians, dims, &mut d.q_hat)?;
+    }
     d.pinv.factor(&d.q_hat, dims, pinv_cfg)?;
     d.qdot_r = d.pinv.solve(&d.q_hat, &d.z_r);
     if let Some(z0) = inp.qdot_null {
@@ -835,10 +907,16 @@ impl WangLiu {
     /// the error alike, `docs/theory.md`, R6); non-finite or wrong-length input is ignored.
     pub fn set_adaptation_velocity(&mut self, v: &[Vector2<f64>]) {
         let k = self.model.dims.k();
-        if v.len() == k && v.iter().all(|p| p.iter().all(|c| c.is_finite())) {
-            let mut a = [Vector2::zeros(); K_MAX];
-            a[..k].copy_from_slice(v);
-            self.adapt_ydot = Some(a);
+        let mut finite = true;
+        for p in v {
+            finite &= all_finite(p.as_slice());
+        }
+        if v.len() == k && finite {
+            // Entries k.. are never read: an existing array is overwritten in place.
+            let a = self.adapt_ydot.get_or_insert([Vector2::zeros(); K_MAX]);
+            for (d, s) in a.iter_mut().zip(v) {
+                *d = *s;
+            }
         }
     }
 
@@ -1006,7 +1084,7 @@ impl WangLiu {
         let floor = 0.5 * self.z_min;
         let d = &mut self.data;
         let mut regularised = false;
-        match nominal_references_floored(
+        match references(
             &th,
             m34,
             g.lambda,
@@ -1015,6 +1093,7 @@ impl WangLiu {
             &self.model.pinv,
             floor,
             &mut d.r,
+            false,
         ) {
             Ok(floored) => regularised |= floored || d.r.pinv.damping() > 0.0,
             Err(_) => {

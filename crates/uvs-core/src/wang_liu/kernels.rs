@@ -112,6 +112,21 @@ pub fn combined_matrix_q(
     check_len("y", dims.k(), y.len())?;
     check_len("jacobians", dims.k(), jac.len())?;
     q.as_mut_slice().fill(0.0);
+    combined_matrix_q_block(theta, m34, y, jac, dims, q)
+}
+
+/// [`combined_matrix_q`] (eq. (6)) without clearing `q`: only the top-left 2k×n block is
+/// written, the other entries are left as they are (for a caller whose `q` keeps them zero).
+pub(crate) fn combined_matrix_q_block(
+    theta: &Theta,
+    m34: f64,
+    y: &[Vector2<f64>],
+    jac: &[PointJacobian],
+    dims: Dims,
+    q: &mut QMatrix,
+) -> Result<()> {
+    check_len("y", dims.k(), y.len())?;
+    check_len("jacobians", dims.k(), jac.len())?;
     // The rows of A (eq. (5), as `interaction_matrix`) against J_i's columns, column by column
     // of the column-major storage (the same arithmetic, in the same order; A's fourth column
     // meets the zero row of `[J_i; 0]`).

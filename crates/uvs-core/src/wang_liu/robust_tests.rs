@@ -890,3 +890,56 @@ fn zero_braces_skip_the_filter_solve_bit_for_bit() {
     }
     assert!(checked > 150, "{checked}");
 }
+
+/// R9: [`controller::frame_information`] (the products of W's non-zero entries only) is the
+/// dense `Σ WᵀW`, `Σ Wᵀe`, `Σ ‖e‖²` of the regressor of eq. (31) and the projection error of
+/// eq. (28), bit for bit, on random frames (1–8 points, some coordinates exactly zero or of
+/// either sign, image points of either sign).
+#[test]
+fn frame_information_is_the_dense_products() {
+    let mut rng = Rng(0x01f0_f7a3e);
+    for trial in 0..3000 {
+        let k = rng.int(1, K_MAX);
+        let th = Theta::from_fn(|_, _| rng.uniform(-3.0, 3.0));
+        let m34 = rng.uniform(-2.0, 2.0);
+        let coord = |rng: &mut Rng, scale: f64| match rng.int(0, 9) {
+            0 => 0.0,
+            1 => -0.0,
+            _ => rng.uniform(-scale, scale),
+        };
+        let x: Vec<Vector3<f64>> = (0..k)
+            .map(|_| {
+                Vector3::new(
+                    coord(&mut rng, 2.0),
+                    coord(&mut rng, 2.0),
+                    coord(&mut rng, 2.0),
+                )
+            })
+            .collect();
+        let y: Vec<Vector2<f64>> = (0..k)
+            .map(|_| Vector2::new(coord(&mut rng, 500.0), coord(&mut rng, 500.0)))
+            .collect();
+        let mut info = nalgebra::SMatrix::<f64, N_THETA, N_THETA>::zeros();
+        let mut g = Theta::zeros();
+        let mut e2 = 0.0;
+        for (xi, yi) in x.iter().zip(y.iter()) {
+            let w = regressor_w(xi, yi);
+            let e = projection_error(&th, m34, xi, yi);
+            info += w.transpose() * w;
+            g += w.transpose() * e;
+            e2 += e.norm_squared();
+        }
+        let (fi, fg, fe2) = controller::frame_information(&th, m34, &x, &y);
+        for (a, b) in info.iter().zip(fi.iter()) {
+            assert_eq!(
+                a.to_bits(),
+                b.to_bits(),
+                "trial {trial}: info {a:e} vs {b:e}"
+            );
+        }
+        for (a, b) in g.iter().zip(fg.iter()) {
+            assert_eq!(a.to_bits(), b.to_bits(), "trial {trial}: g {a:e} vs {b:e}");
+        }
+        assert_eq!(e2.to_bits(), fe2.to_bits(), "trial {trial}");
+    }
+}
