@@ -202,6 +202,12 @@ impl ImagePointTracker {
     /// `(ŷ(t), ẏ̂(t))`, extrapolated from the last capture.
     pub fn estimate(&self, cfg: &AlphaBetaConfig, t: f64) -> Result<(Vector2<f64>, Vector2<f64>)> {
         check_finite("t", &[t])?;
+        self.extrapolate(cfg, t)
+    }
+
+    /// [`Self::estimate`] for a `t` already checked finite.
+    #[inline]
+    fn extrapolate(&self, cfg: &AlphaBetaConfig, t: f64) -> Result<(Vector2<f64>, Vector2<f64>)> {
         if self.count == 0 {
             return Err(UvsError::Domain {
                 arg: "t",
@@ -398,10 +404,11 @@ impl ImageVelocityEstimator {
     ) -> Result<()> {
         check_len("y_out", self.k, y_out.len())?;
         check_len("v_out", self.k, v_out.len())?;
-        for i in 0..self.k {
-            let (y, v) = self.trackers[i].estimate(&self.cfg, t)?;
-            y_out[i] = y;
-            v_out[i] = v;
+        check_finite("t", &[t])?;
+        for ((tr, yo), vo) in self.trackers.iter().zip(y_out).zip(v_out) {
+            let (y, v) = tr.extrapolate(&self.cfg, t)?;
+            *yo = y;
+            *vo = v;
         }
         Ok(())
     }

@@ -68,6 +68,14 @@ pub struct WangLiuController {
     /// overwritten by every vision step; kept here so that a step does not zero 1.5 kB).
     x: [Vector3<f64>; K_MAX],
     jacs: [PointJacobian; K_MAX],
+    /// Workspace of the image estimates `ŷ`, `ẏ̂`, the shifted desired velocities of R11 and
+    /// the adaptation trackers' estimates (the first k entries are written before they are
+    /// read, every period that reads them).
+    y: [Vector2<f64>; K_MAX],
+    ydot: [Vector2<f64>; K_MAX],
+    yd_dot_i: [Vector2<f64>; K_MAX],
+    ya: [Vector2<f64>; K_MAX],
+    va: [Vector2<f64>; K_MAX],
 }
 
 /// Robust law, integral action on the image error (`docs/theory.md`, R11): the reference
@@ -102,20 +110,23 @@ impl ImageIntegral {
         yd_dot: &[Vector2<f64>],
         out: &mut [Vector2<f64>],
     ) {
-        for i in 0..y.len() {
-            out[i] = yd_dot[i];
-            if self.gain <= 0.0 {
-                continue;
+        let points = out.iter_mut().zip(yd_dot).take(y.len());
+        if self.gain <= 0.0 {
+            for (o, v) in points {
+                *o = *v;
             }
-            let z = self.z[i] + (y[i] - y_d[i]) * dt;
-            let zmax = self.limit / self.gain;
+            return;
+        }
+        let zmax = self.limit / self.gain;
+        for ((((o, v), zi), yi), ydi) in points.zip(self.z.iter_mut()).zip(y).zip(y_d) {
+            let z = *zi + (yi - ydi) * dt;
             let n = z.norm();
-            self.z[i] = if n > zmax && n > 0.0 {
+            *zi = if n > zmax && n > 0.0 {
                 z * (zmax / n)
             } else {
                 z
             };
-            out[i] -= self.z[i] * self.gain;
+            *o = *v - *zi * self.gain;
         }
     }
 }
@@ -196,6 +207,11 @@ impl WangLiuController {
             integral: ImageIntegral::off(),
             x: [Vector3::zeros(); K_MAX],
             jacs: [PointJacobian::zeros(); K_MAX],
+            y: [Vector2::zeros(); K_MAX],
+            ydot: [Vector2::zeros(); K_MAX],
+            yd_dot_i: [Vector2::zeros(); K_MAX],
+            ya: [Vector2::zeros(); K_MAX],
+            va: [Vector2::zeros(); K_MAX],
         })
     }
 
@@ -365,8 +381,7 @@ impl WangLiuController {
             self.wl.set_noise_level(self.velocity.noise_level());
         }
         let fresh = t - self.status.sample_time <= self.timeout;
-        let mut y = [Vector2::zeros(); K_MAX];
-        let mut ydot = [Vector2::zeros(); K_MAX];
+        let (y, ydot) = (&mut self.y, &mut self.ydot);
         let vision_ok = fresh
             && self
                 .velocity
@@ -383,9 +398,8 @@ impl WangLiuController {
             if let Some(ns) = &self.null_space {
                 ns.velocity(q, &mut q_null.as_mut_slice()[..n]);
             }
-            let mut yd_dot_i = [Vector2::zeros(); K_MAX];
             self.integral
-                .update(dt, &y[..k], y_d, yd_dot, &mut yd_dot_i[..k]);
+                .update(dt, &y[..k], y_d, yd_dot, &mut self.yd_dot_i[..k]);
             let inp = StepInput {
                 x: &self.x[..k],
                 jacobians: &self.jacs[..k],
@@ -393,14 +407,12 @@ impl WangLiuController {
                 y_dot: &ydot[..k],
                 qdot: dq,
                 y_d,
-                yd_dot: &yd_dot_i[..k],
+                yd_dot: &self.yd_dot_i[..k],
                 qdot_null: self.null_space.as_ref().map(|_| &q_null.as_slice()[..n]),
             };
             if let Some(av) = &self.adapt_velocity {
-                let mut ya = [Vector2::zeros(); K_MAX];
-                let mut va = [Vector2::zeros(); K_MAX];
-                if av.estimate(t, &mut ya[..k], &mut va[..k]).is_ok() {
-                    self.wl.set_adaptation_velocity(&va[..k]);
+                if av.estimate(t, &mut self.ya[..k], &mut self.va[..k]).is_ok() {
+                    self.wl.set_adaptation_velocity(&self.va[..k]);
                 }
             }
             self.wl.step(&inp, dt)?;
