@@ -30,7 +30,10 @@ use super::pinv::{Pinv, PinvConfig};
 use super::potential::{
     potential_gradient, singularity_measure, singularity_measure_gradient, PotentialParams,
 };
-use super::{Dims, ImageVector, JointVector, PointJacobian, QMatrix, Theta, K_MAX, N_THETA};
+use super::{
+    finite, positive_finite, Dims, ImageVector, JointVector, PointJacobian, QMatrix, Theta, K_MAX,
+    N_THETA,
+};
 use crate::error::{all_finite, check_finite, check_len, Result, UvsError};
 
 /// Which form of the adaptive rule (32) is integrated.
@@ -236,7 +239,7 @@ impl InformationFilter {
             }
             self.chol = nalgebra::linalg::Cholesky::new(m0);
         }
-        if !(q.is_finite() && q > d2 && h.as_slice().iter().all(|v| v.is_finite())) {
+        if !(finite(q) && q > d2 && all_finite(h.as_slice())) {
             self.skipped += 1;
             return None;
         }
@@ -423,7 +426,7 @@ pub fn rank_guard(
     let floor = params.epsilon() - params.phi();
     let inside = |t: &Theta| {
         let p = singularity_measure(t);
-        p.is_finite() && p * sign0 > 0.0 && p.abs() >= floor
+        finite(p) && p * sign0 > 0.0 && p.abs() >= floor
     };
     if inside(new) || !inside(old) {
         return (*new, false);
@@ -724,7 +727,10 @@ fn references(
     let (k, n) = (dims.k(), dims.n());
     let mut floored = false;
     d.qdot.as_mut_slice().fill(0.0);
-    d.qdot.as_mut_slice()[..n].copy_from_slice(&inp.qdot[..n]);
+    // Element by element: n ≤ 7 moves are cheaper than a `memcpy` call.
+    for (a, b) in d.qdot.iter_mut().zip(&inp.qdot[..n]) {
+        *a = *b;
+    }
     d.z_r.as_mut_slice().fill(0.0);
     d.h_hat.as_mut_slice().fill(0.0);
     for i in 0..k {
@@ -920,6 +926,13 @@ impl WangLiu {
         }
     }
 
+    /// Whether a step reads the velocities of [`Self::set_adaptation_velocity`]: only the
+    /// robust law's velocity-prediction term does (`b3 > 0`, without the information filter).
+    pub fn uses_adaptation_velocity(&self) -> bool {
+        let rls = self.robust.memory_s > 0.0;
+        self.model.law == AdaptiveLaw::Robust && self.robust.b3 > 0.0 && !rls
+    }
+
     /// Sets the robust law's parameters (validated).
     pub fn set_robust(&mut self, p: RobustParams) -> Result<()> {
         p.validate()?;
@@ -983,7 +996,7 @@ impl WangLiu {
         let (k, n) = (dims.k(), dims.n());
         let m34 = self.model.m34;
         let g = &self.model.gains;
-        if !dt.is_finite() || dt <= 0.0 {
+        if !positive_finite(dt) {
             return Err(UvsError::Domain {
                 arg: "dt",
                 reason: "must be positive and finite",

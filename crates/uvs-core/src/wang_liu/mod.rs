@@ -93,6 +93,14 @@ pub(crate) fn positive_finite(v: f64) -> bool {
     v.to_bits().wrapping_sub(1) < f64::MAX.to_bits()
 }
 
+/// `v.is_finite()` as one integer comparison on the magnitude bits (the float form combined
+/// with other comparisons is expanded by LLVM into class tests; test:
+/// `positive_finite_is_the_float_test_on_every_class`).
+#[inline(always)]
+pub(crate) fn finite(v: f64) -> bool {
+    (v.to_bits() & !(1u64 << 63)) < f64::INFINITY.to_bits()
+}
+
 /// The runtime sizes: `k` feature points, `n` joints.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Dims {

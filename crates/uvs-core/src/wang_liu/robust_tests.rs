@@ -943,3 +943,162 @@ fn frame_information_is_the_dense_products() {
         assert_eq!(e2.to_bits(), fe2.to_bits(), "trial {trial}");
     }
 }
+
+/// The robust step writes only the used block of its own `Q̂` (`combined_matrix_q_block`):
+/// after every step of a run on random scenes (k ∈ 1..8, n ∈ 1..7, steps with different θ̂),
+/// `q_hat()` is bit for bit `combined_matrix_q` of the step's θ̂ and inputs, the zeros outside
+/// the 2k×n block included.
+#[test]
+fn robust_step_q_hat_is_the_cleared_combined_matrix() {
+    let mut rng = Rng(0x0b10_c4ed);
+    for _ in 0..200 {
+        let k = rng.int(1, K_MAX);
+        let n = rng.int(1, N_MAX);
+        let s = random_scene(&mut rng, k, n, 0.3);
+        let model = WangLiuModel {
+            dims: s.dims,
+            m34: s.m34,
+            gains: WangLiuGains {
+                lambda: 2.0,
+                k1: JointVector::repeat(5.0),
+                k2: 0.0,
+                k3: 1e-4,
+                gamma: random_gamma(&mut rng),
+                b1: Vector2::new(1.0, 1.0),
+                b2: Theta::zeros(),
+            },
+            potential: PotentialParams::relative_to(
+                potential::singularity_measure(&s.theta_hat),
+                0.5,
+            )
+            .unwrap(),
+            pinv: PinvConfig::default(),
+            qddot_r_tau: 0.0,
+            law: AdaptiveLaw::Robust,
+        };
+        let mut c = WangLiu::new(model, s.theta_hat).unwrap();
+        let qd = s.qdot.as_slice()[..n].to_vec();
+        let inp = StepInput {
+            x: &s.x,
+            jacobians: &s.jac,
+            y: &s.y,
+            y_dot: &s.ydot,
+            qdot: &qd,
+            y_d: &s.y_d,
+            yd_dot: &s.yd_dot,
+            qdot_null: None,
+        };
+        for _ in 0..5 {
+            let th = *c.theta_hat();
+            c.note_new_frame();
+            c.step(&inp, 1e-2).unwrap();
+            let mut want = QMatrix::repeat(f64::NAN);
+            combined_matrix_q(&th, s.m34, &s.y, &s.jac, s.dims, &mut want).unwrap();
+            if c.events().regularised_steps > 0 && c.q_hat().iter().all(|v| *v == 0.0) {
+                continue; // the zero-Q̂ fallback
+            }
+            for (a, b) in want.iter().zip(c.q_hat().iter()) {
+                assert_eq!(a.to_bits(), b.to_bits(), "{a:e} vs {b:e}");
+            }
+        }
+    }
+}
+
+/// The controller estimates the smoother trackers' velocities only when
+/// [`WangLiu::uses_adaptation_velocity`]: whenever it is false, setting any adaptation velocity
+/// before each step changes nothing, bit for bit (θ̂, θ̂̇, q̇_r, s_q, τ_img), for every law and
+/// robust setting (b3 = 0, the information filter on or off); when it is true the term is read.
+#[test]
+fn adaptation_velocity_is_read_only_when_used() {
+    let mut rng = Rng(0x0ada_97e1);
+    let mut used_and_changed = 0;
+    for trial in 0..240 {
+        let k = rng.int(1, 4);
+        let n = rng.int(1, N_MAX);
+        let s = random_scene(&mut rng, k, n, 0.3);
+        let law = [
+            AdaptiveLaw::Robust,
+            AdaptiveLaw::Implementable,
+            AdaptiveLaw::Printed,
+        ][trial % 3];
+        let model = WangLiuModel {
+            dims: s.dims,
+            m34: s.m34,
+            gains: WangLiuGains {
+                lambda: 2.0,
+                k1: JointVector::repeat(5.0),
+                k2: 0.0,
+                k3: 1e-4,
+                gamma: random_gamma(&mut rng),
+                b1: Vector2::new(1.0, 1.0),
+                b2: Theta::zeros(),
+            },
+            potential: PotentialParams::relative_to(
+                potential::singularity_measure(&s.theta_hat),
+                0.5,
+            )
+            .unwrap(),
+            pinv: PinvConfig {
+                singular_tol: 0.0,
+                ..PinvConfig::default()
+            },
+            qddot_r_tau: 0.0,
+            law,
+        };
+        let b3 = if (trial / 3) % 2 == 0 { 0.0 } else { 0.5 };
+        let memory_s = if (trial / 6) % 2 == 0 { 0.0 } else { 10.0 };
+        let mut a = WangLiu::new(model, s.theta_hat).unwrap();
+        a.set_robust(RobustParams {
+            b3,
+            memory_s,
+            ..RobustParams::default()
+        })
+        .unwrap();
+        let mut b = a.clone();
+        let qd = s.qdot.as_slice()[..n].to_vec();
+        let inp = StepInput {
+            x: &s.x,
+            jacobians: &s.jac,
+            y: &s.y,
+            y_dot: &s.ydot,
+            qdot: &qd,
+            y_d: &s.y_d,
+            yd_dot: &s.yd_dot,
+            qdot_null: None,
+        };
+        let used = a.uses_adaptation_velocity();
+        assert_eq!(
+            used,
+            law == AdaptiveLaw::Robust && b3 > 0.0 && memory_s == 0.0
+        );
+        let mut same = true;
+        for _ in 0..4 {
+            let v: Vec<Vector2<f64>> = (0..k)
+                .map(|_| Vector2::new(rng.uniform(-50.0, 50.0), rng.uniform(-50.0, 50.0)))
+                .collect();
+            b.set_adaptation_velocity(&v);
+            a.note_new_frame();
+            b.note_new_frame();
+            let (ra, rb) = (a.step(&inp, 1e-2), b.step(&inp, 1e-2));
+            assert_eq!(ra.is_ok(), rb.is_ok());
+            let bits = |c: &WangLiu| {
+                let mut v: Vec<u64> = c.theta_hat().iter().map(|x| x.to_bits()).collect();
+                v.extend(c.theta_rate().iter().map(|x| x.to_bits()));
+                v.extend(c.qdot_r().iter().map(|x| x.to_bits()));
+                v.extend(c.s_q().iter().map(|x| x.to_bits()));
+                v.extend(c.image_torque().iter().map(|x| x.to_bits()));
+                v
+            };
+            same &= bits(&a) == bits(&b);
+        }
+        if used {
+            used_and_changed += usize::from(!same);
+        } else {
+            assert!(
+                same,
+                "trial {trial}: an unused adaptation velocity changed the step"
+            );
+        }
+    }
+    assert!(used_and_changed > 10, "{used_and_changed}");
+}

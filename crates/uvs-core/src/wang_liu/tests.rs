@@ -1083,7 +1083,7 @@ fn regressor_scaled_gamma_normalises_the_w_columns() {
     assert!(gamma_from_regressor_scale(&[Vector3::zeros()], &[Vector2::zeros()], 1.0).is_err());
 }
 
-/// [`positive_finite`] is `v.is_finite() && v > 0.0` on every class of `f64` (zeros of both
+/// [`positive_finite`] is `v.is_finite() && v > 0.0`, and [`finite`] is `v.is_finite()`, on every class of `f64` (zeros of both
 /// signs, subnormals, the extremes and their neighbours, infinities, NaNs of both signs with
 /// payloads) and on 100,000 random bit patterns.
 #[test]
@@ -1114,10 +1114,12 @@ fn positive_finite_is_the_float_test_on_every_class() {
     let want = |v: f64| v.is_finite() && v > 0.0;
     for c in classes {
         assert_eq!(positive_finite(c), want(c), "{c:?} ({:#x})", c.to_bits());
+        assert_eq!(finite(c), c.is_finite(), "{c:?} ({:#x})", c.to_bits());
     }
     let mut rng = Rng(0x05ee_d0ff_1a7e);
     for _ in 0..100_000 {
         let v = f64::from_bits(rng.u64());
         assert_eq!(positive_finite(v), want(v), "{:#x}", v.to_bits());
+        assert_eq!(finite(v), v.is_finite(), "{:#x}", v.to_bits());
     }
 }

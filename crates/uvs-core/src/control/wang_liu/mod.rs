@@ -410,7 +410,14 @@ impl WangLiuController {
                 yd_dot: &self.yd_dot_i[..k],
                 qdot_null: self.null_space.as_ref().map(|_| &q_null.as_slice()[..n]),
             };
-            if let Some(av) = &self.adapt_velocity {
+            // The smoother trackers' velocities only enter the law's velocity-prediction term
+            // (R6, robust law with b3 > 0 and without the information filter): otherwise the
+            // law never reads them and they are not estimated.
+            if let Some(av) = self
+                .adapt_velocity
+                .as_ref()
+                .filter(|_| self.wl.uses_adaptation_velocity())
+            {
                 if av.estimate(t, &mut self.ya[..k], &mut self.va[..k]).is_ok() {
                     self.wl.set_adaptation_velocity(&self.va[..k]);
                 }
