@@ -709,9 +709,10 @@ pub fn nominal_references_floored(
     references(th, m34, lambda, inp, dims, pinv_cfg, depth_floor, d, true)
 }
 
-/// [`nominal_references_floored`]; `clear_q = false` writes only the used 2k×n block of
-/// `d.q_hat` (for [`WangLiu`]'s own data, whose other entries stay zero: its sizes are fixed
-/// and nothing else writes there).
+/// [`nominal_references_floored`]; `clear = false` writes only the used entries of `d` (the
+/// 2k×n block of `q_hat`, the first 2k of `z_r` and `h_hat`, the first n of `qdot`), for
+/// [`WangLiu`]'s own data, whose other entries stay zero: its sizes are fixed and nothing else
+/// writes there.
 #[allow(clippy::too_many_arguments)]
 fn references(
     th: &Theta,
@@ -722,17 +723,19 @@ fn references(
     pinv_cfg: &PinvConfig,
     depth_floor: f64,
     d: &mut NominalReferences,
-    clear_q: bool,
+    clear: bool,
 ) -> Result<bool> {
     let (k, n) = (dims.k(), dims.n());
     let mut floored = false;
-    d.qdot.as_mut_slice().fill(0.0);
+    if clear {
+        d.qdot.as_mut_slice().fill(0.0);
+        d.z_r.as_mut_slice().fill(0.0);
+        d.h_hat.as_mut_slice().fill(0.0);
+    }
     // Element by element: n ≤ 7 moves are cheaper than a `memcpy` call.
     for (a, b) in d.qdot.iter_mut().zip(&inp.qdot[..n]) {
         *a = *b;
     }
-    d.z_r.as_mut_slice().fill(0.0);
-    d.h_hat.as_mut_slice().fill(0.0);
     for i in 0..k {
         let mut cz = depth(th, m34, &inp.x[i]);
         if depth_floor > 0.0 && (cz.is_nan() || cz < depth_floor) {
@@ -756,7 +759,7 @@ fn references(
         d.z_r[2 * i] = zi[0];
         d.z_r[2 * i + 1] = zi[1];
     }
-    if clear_q {
+    if clear {
         combined_matrix_q(th, m34, inp.y, inp.jacobians, dims, &mut d.q_hat)?;
     } else {
         combined_matrix_q_block(th, m34, inp.y, inp.jacobians, dims, &mut d.q_hat)?;

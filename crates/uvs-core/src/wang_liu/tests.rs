@@ -1123,3 +1123,66 @@ fn positive_finite_is_the_float_test_on_every_class() {
         assert_eq!(finite(v), v.is_finite(), "{:#x}", v.to_bits());
     }
 }
+
+/// `ImageVelocityEstimator::update` (trackers updated in place after the up-front checks) is
+/// the copy-then-commit update it replaced: the same result and the same trackers, bit for bit,
+/// after every frame of random sequences with repeated, decreasing, non-finite capture times,
+/// non-finite points, gaps beyond `max_gap` and both tracker starts.
+#[test]
+fn estimator_update_in_place_is_the_atomic_copy() {
+    let mut rng = Rng(0x0e57_0a7e);
+    for trial in 0..400 {
+        let k = rng.int(1, K_MAX);
+        let cfg = AlphaBetaConfig {
+            start: if trial % 2 == 0 {
+                TrackerStart::Rest
+            } else {
+                TrackerStart::Differences
+            },
+            ..AlphaBetaConfig::fading_memory(rng.uniform(0.1, 0.9), 0.1, 0.25)
+        };
+        let mut est = ImageVelocityEstimator::new(cfg, k).unwrap();
+        let mut reference = [ImagePointTracker::default(); K_MAX];
+        let mut t = 0.0;
+        for _ in 0..40 {
+            t += match rng.int(0, 9) {
+                0 => 0.0,
+                1 => -0.01,
+                2 => 0.2,
+                _ => rng.uniform(0.005, 0.05),
+            };
+            let mut ts = t;
+            let mut y: Vec<Vector2<f64>> = (0..k)
+                .map(|_| Vector2::new(rng.uniform(-300.0, 300.0), rng.uniform(-300.0, 300.0)))
+                .collect();
+            match rng.int(0, 30) {
+                0 => ts = f64::NAN,
+                1 => ts = f64::INFINITY,
+                2 => y[rng.int(0, k - 1)][1] = f64::NAN,
+                _ => {}
+            }
+            // The update it replaced: every tracker on a copy, committed if all succeed.
+            let want = (|| -> crate::Result<()> {
+                crate::error::check_len("y", k, y.len())?;
+                for yi in &y {
+                    crate::error::check_finite("y", yi.as_slice())?;
+                }
+                let mut next = reference;
+                for (tr, yi) in next.iter_mut().zip(y.iter()) {
+                    tr.update(&cfg, ts, yi)?;
+                }
+                reference = next;
+                Ok(())
+            })();
+            let got = est.update(ts, &y);
+            assert_eq!(got, want, "trial {trial}");
+            for i in 0..k {
+                assert_eq!(
+                    est.tracker(i),
+                    Some(&reference[i]),
+                    "trial {trial}, point {i}"
+                );
+            }
+        }
+    }
+}

@@ -387,11 +387,22 @@ impl ImageVelocityEstimator {
         for yi in y {
             check_finite("y", yi.as_slice())?;
         }
-        let mut next = self.trackers;
-        for (tr, yi) in next.iter_mut().zip(y.iter()) {
+        // A tracker's update fails only on a non-finite t or y, or a capture time not after its
+        // last one (`ImagePointTracker::update`): all checked here first, with the same errors,
+        // so the trackers are updated in place and nothing changes on error (no copy of the
+        // K_MAX trackers).
+        check_finite("t", &[t])?;
+        for tr in &self.trackers[..self.k] {
+            if tr.count != 0 && t - tr.t <= 0.0 {
+                return Err(UvsError::Domain {
+                    arg: "t",
+                    reason: "capture times must increase",
+                });
+            }
+        }
+        for (tr, yi) in self.trackers.iter_mut().zip(y.iter()) {
             tr.update(&self.cfg, t, yi)?;
         }
-        self.trackers = next;
         Ok(())
     }
 
