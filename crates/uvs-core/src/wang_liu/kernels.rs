@@ -424,14 +424,41 @@ pub fn image_feedback_torque(
     dims: Dims,
 ) -> JointVector {
     let mut tau = JointVector::zeros();
+    let qth = transpose_mul(q_hat, dims.rows(), dims.n(), h_hat.as_slice());
     for j in 0..dims.n() {
-        let mut acc = 0.0;
-        for r in 0..dims.rows() {
-            acc += q_hat[(r, j)] * h_hat[r];
-        }
-        tau[j] = -(k1[j] + k2 * grad_u_norm) * s_q[j] - alpha * acc;
+        tau[j] = -(k1[j] + k2 * grad_u_norm) * s_q[j] - alpha * qth[j];
     }
     tau
+}
+
+/// `Q̂ᵀ v` on the used 2k×n block (`rows` = 2k, first `rows` entries of `v`; entries `n..` of
+/// the result zero): each entry summed over the rows in order from 0, as a dot product per
+/// column would, but in one pass over the rows for all n columns (no loop set-up per column).
+pub(crate) fn transpose_mul(q: &QMatrix, rows: usize, n: usize, v: &[f64]) -> JointVector {
+    match n {
+        0 => JointVector::zeros(),
+        1 => transpose_mul_n::<1>(q, rows, v),
+        2 => transpose_mul_n::<2>(q, rows, v),
+        3 => transpose_mul_n::<3>(q, rows, v),
+        4 => transpose_mul_n::<4>(q, rows, v),
+        5 => transpose_mul_n::<5>(q, rows, v),
+        6 => transpose_mul_n::<6>(q, rows, v),
+        _ => transpose_mul_n::<N_MAX>(q, rows, v),
+    }
+}
+
+#[inline(always)]
+fn transpose_mul_n<const N: usize>(q: &QMatrix, rows: usize, v: &[f64]) -> JointVector {
+    let qs = q.as_slice();
+    let mut acc = [0.0; N];
+    for (r, vr) in v.iter().enumerate().take(rows.min(R_MAX)) {
+        for (a, acc_a) in acc.iter_mut().enumerate() {
+            *acc_a += qs[R_MAX * a + r] * vr;
+        }
+    }
+    let mut out = JointVector::zeros();
+    out.as_mut_slice()[..N].copy_from_slice(&acc);
+    out
 }
 
 /// Wang & Liu eq. (33): `φ̂̇ = −K4⁻¹ Fᵀ s_q`, with F row-major n×p, K4 = diag(k4) (length p).

@@ -208,18 +208,34 @@ fn gram_block<const M: usize>(
     g: &mut SMatrix<f64, N_MAX, N_MAX>,
 ) {
     let qs = q.as_slice();
+    if tall {
+        // All the column dot products in one pass over the rows (each still summed in row
+        // order from 0, as one dot product at a time would): no loop set-up per entry.
+        let mut acc = [[0.0; M]; M];
+        for r in 0..rows.min(R_MAX) {
+            let mut v = [0.0; M];
+            for (a, va) in v.iter_mut().enumerate() {
+                *va = qs[R_MAX * a + r];
+            }
+            for a in 0..M {
+                for b in a..M {
+                    acc[a][b] += v[a] * v[b];
+                }
+            }
+        }
+        for a in 0..M {
+            for b in a..M {
+                g[(a, b)] = acc[a][b];
+                g[(b, a)] = acc[a][b];
+            }
+        }
+        return;
+    }
     for a in 0..M {
         for b in a..M {
             let mut acc = 0.0;
-            if tall {
-                let (ca, cb) = (&qs[R_MAX * a..][..rows], &qs[R_MAX * b..][..rows]);
-                for (x, y) in ca.iter().zip(cb) {
-                    acc += x * y;
-                }
-            } else {
-                for c in 0..n {
-                    acc += q[(a, c)] * q[(b, c)];
-                }
+            for c in 0..n {
+                acc += q[(a, c)] * q[(b, c)];
             }
             g[(a, b)] = acc;
             g[(b, a)] = acc;
@@ -529,14 +545,7 @@ impl Pinv {
     pub fn solve(&self, q: &QMatrix, b: &ImageVector) -> JointVector {
         let mut x = JointVector::zeros();
         if self.tall {
-            let mut c = SVector::<f64, N_MAX>::zeros();
-            for a in 0..self.n {
-                let mut acc = 0.0;
-                for r in 0..self.rows {
-                    acc += q[(r, a)] * b[r];
-                }
-                c[a] = acc;
-            }
+            let c = super::kernels::transpose_mul(q, self.rows, self.n, b.as_slice());
             let s = self.gram_inv_apply(&c);
             for a in 0..self.n {
                 x[a] = s[a];

@@ -1186,3 +1186,32 @@ fn estimator_update_in_place_is_the_atomic_copy() {
         }
     }
 }
+
+/// `kernels::transpose_mul` (all columns in one pass over the rows) is the dot product per
+/// column it replaced in `image_feedback_torque` and `Pinv::solve`, bit for bit, for every
+/// n ∈ 0..=7 and rows ∈ 0..=16 (entries outside the block random, never read), and leaves the
+/// entries n.. zero.
+#[test]
+fn transpose_mul_is_the_dot_per_column() {
+    let mut rng = Rng(0x07a9_5e01);
+    for trial in 0..3000 {
+        let n = trial % (N_MAX + 1);
+        let rows = rng.int(0, R_MAX);
+        let q = QMatrix::from_fn(|_, _| rng.uniform(-10.0, 10.0));
+        let v = ImageVector::from_fn(|_, _| rng.uniform(-10.0, 10.0));
+        let got = transpose_mul(&q, rows, n, v.as_slice());
+        for a in 0..N_MAX {
+            let mut acc = 0.0;
+            if a < n {
+                for r in 0..rows {
+                    acc += q[(r, a)] * v[r];
+                }
+            }
+            assert_eq!(
+                got[a].to_bits(),
+                acc.to_bits(),
+                "trial {trial}: n {n}, rows {rows}, {a}"
+            );
+        }
+    }
+}
