@@ -855,6 +855,32 @@ fn check_points(arg: &'static str, k: usize, v: &[Vector2<f64>]) -> Result<()> {
     }
 }
 
+/// `check_points` of `y`, `y_dot`, `y_d`, `yd_dot` in this order (the first failure is the
+/// error): when all four have length k, their finiteness in one pass over the points, else
+/// one slice after the other (test: `image_input_checks_are_the_sequential_ones`).
+pub(crate) fn check_image_inputs(k: usize, inp: &StepInput<'_>) -> Result<()> {
+    let sl = [inp.y, inp.y_dot, inp.y_d, inp.yd_dot];
+    if sl.iter().any(|v| v.len() != k) {
+        check_points("y", k, inp.y)?;
+        check_points("y_dot", k, inp.y_dot)?;
+        check_points("y_d", k, inp.y_d)?;
+        return check_points("yd_dot", k, inp.yd_dot);
+    }
+    let mut ok = [true; 4];
+    for (((y, yv), yd), ydd) in inp.y.iter().zip(inp.y_dot).zip(inp.y_d).zip(inp.yd_dot) {
+        ok[0] &= all_finite(y.as_slice());
+        ok[1] &= all_finite(yv.as_slice());
+        ok[2] &= all_finite(yd.as_slice());
+        ok[3] &= all_finite(ydd.as_slice());
+    }
+    for (good, arg) in ok.iter().zip(["y", "y_dot", "y_d", "yd_dot"]) {
+        if !good {
+            return Err(UvsError::NonFinite { arg });
+        }
+    }
+    Ok(())
+}
+
 /// The terms both adaptive laws compute the same way after the nominal references: q̈_r as the
 /// dirty derivative of q̇_r (backward Euler of s/(τ s + 1)), the potential of eq. (26) and its
 /// gradient, and the image part of the torque, eq. (34). Returns q̈_r.
@@ -1013,10 +1039,7 @@ impl WangLiu {
         for ji in inp.jacobians {
             check_finite("jacobians", ji.as_slice())?;
         }
-        check_points("y", k, inp.y)?;
-        check_points("y_dot", k, inp.y_dot)?;
-        check_points("y_d", k, inp.y_d)?;
-        check_points("yd_dot", k, inp.yd_dot)?;
+        check_image_inputs(k, inp)?;
         check_len("qdot", n, inp.qdot.len())?;
         check_finite("qdot", inp.qdot)?;
 
@@ -1205,7 +1228,8 @@ impl WangLiu {
             // are `+0` and so is `M⁻¹·0` (the triangular solves of a `+0` vector stay `+0`):
             // the solve is skipped, and `θ̂̇` keeps the `−0` entries `−r` would give (test:
             // `zero_braces_skip_the_filter_solve_bit_for_bit`).
-            if !braces.as_slice().iter().all(|b| b.to_bits() == 0) {
+            let any_bit = braces.iter().fold(0u64, |acc, b| acc | b.to_bits());
+            if any_bit != 0 {
                 if let Some(r) = self.info.solve(&braces) {
                     d.theta_rate = -r;
                 }

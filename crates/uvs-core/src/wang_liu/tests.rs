@@ -1215,3 +1215,63 @@ fn transpose_mul_is_the_dot_per_column() {
         }
     }
 }
+
+/// The fused image-input checks of `WangLiu::step` return what the four sequential
+/// length-and-finiteness checks returned, on random inputs with wrong lengths and non-finite
+/// entries in any of the slices (several at once included).
+#[test]
+fn image_input_checks_are_the_sequential_ones() {
+    let mut rng = Rng(0x0c4e_c5ed);
+    let args = ["y", "y_dot", "y_d", "yd_dot"];
+    for trial in 0..5000 {
+        let k = rng.int(1, K_MAX);
+        let mut v: Vec<Vec<Vector2<f64>>> = (0..4)
+            .map(|_| {
+                let len = if rng.int(0, 9) == 0 {
+                    rng.int(0, K_MAX)
+                } else {
+                    k
+                };
+                (0..len)
+                    .map(|_| Vector2::new(rng.uniform(-9.0, 9.0), rng.uniform(-9.0, 9.0)))
+                    .collect()
+            })
+            .collect();
+        for s in v.iter_mut() {
+            if !s.is_empty() && rng.int(0, 4) == 0 {
+                let i = rng.int(0, s.len() - 1);
+                s[i][rng.int(0, 1)] = [f64::NAN, f64::INFINITY, f64::NEG_INFINITY][rng.int(0, 2)];
+            }
+        }
+        let inp = StepInput {
+            x: &[],
+            jacobians: &[],
+            y: &v[0],
+            y_dot: &v[1],
+            qdot: &[],
+            y_d: &v[2],
+            yd_dot: &v[3],
+            qdot_null: None,
+        };
+        let mut want = Ok(());
+        for (s, arg) in v.iter().zip(args) {
+            if s.len() != k {
+                want = Err(UvsError::Shape {
+                    arg,
+                    expected: k,
+                    got: s.len(),
+                });
+                break;
+            }
+            if !s.iter().all(|p| p.iter().all(|c| c.is_finite())) {
+                want = Err(UvsError::NonFinite { arg });
+                break;
+            }
+        }
+        assert_eq!(
+            controller::check_image_inputs(k, &inp),
+            want,
+            "trial {trial}"
+        );
+    }
+}
