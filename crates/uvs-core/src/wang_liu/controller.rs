@@ -22,15 +22,18 @@
 use nalgebra::{SMatrix, Vector2, Vector3};
 
 use super::kernels::{
-    adaptive_rate, bracket_regressor, combined_matrix_q, depth, depth_weighted_sliding,
-    image_error, image_feedback_torque, image_sliding, projection_error, projection_error_term,
-    reference_image_velocity, regressor_w,
+    adaptive_rate, bracket_regressor, combined_matrix_q, combined_matrix_q_block, depth,
+    depth_weighted_sliding, image_error, image_feedback_torque, image_sliding, projection_error,
+    projection_error_term, reference_image_velocity,
 };
 use super::pinv::{Pinv, PinvConfig};
 use super::potential::{
     potential_gradient, singularity_measure, singularity_measure_gradient, PotentialParams,
 };
-use super::{Dims, ImageVector, JointVector, PointJacobian, QMatrix, Theta, K_MAX, N_THETA};
+use super::{
+    finite, positive_finite, Dims, ImageVector, JointVector, PointJacobian, QMatrix, Theta, K_MAX,
+    N_THETA,
+};
 use crate::error::{all_finite, check_finite, check_len, Result, UvsError};
 
 /// Which form of the adaptive rule (32) is integrated.
@@ -209,16 +212,7 @@ impl InformationFilter {
         gamma: &Theta,
         p: &RobustParams,
     ) -> Option<Theta> {
-        let mut info = SMatrix::<f64, N_THETA, N_THETA>::zeros();
-        let mut g = Theta::zeros();
-        let mut e2 = 0.0;
-        for (xi, yi) in x.iter().zip(y.iter()) {
-            let w = regressor_w(xi, yi);
-            let e = projection_error(th, m34, xi, yi);
-            info += w.transpose() * w;
-            g += w.transpose() * e;
-            e2 += e.norm_squared();
-        }
+        let (info, g, e2) = frame_information(th, m34, x, y);
         if self.chol.is_none() {
             let gp = prior_metric(gamma, p);
             let tg: f64 = gp.iter().sum();
@@ -245,7 +239,7 @@ impl InformationFilter {
             }
             self.chol = nalgebra::linalg::Cholesky::new(m0);
         }
-        if !(q.is_finite() && q > d2 && h.as_slice().iter().all(|v| v.is_finite())) {
+        if !(finite(q) && q > d2 && all_finite(h.as_slice())) {
             self.skipped += 1;
             return None;
         }
@@ -289,6 +283,65 @@ impl InformationFilter {
         }
         moved
     }
+}
+
+/// Robust law, the information of one frame (`docs/theory.md`, R9): `(Σ WᵢᵀWᵢ, Σ Wᵢᵀeᵢ,
+/// Σ ‖eᵢ‖²)` over the points, with `Wᵢ` the regressor of eq. (31)
+/// ([`regressor_w`](super::kernels::regressor_w)) and `eᵢ`
+/// the projection error of eq. (28) ([`projection_error`]).
+///
+/// `Wᵢ = −D([xᵢ; 1], yᵢ)` has the rows `[−ū, 0₄, y₀x̄]` and `[0₄, −ū, y₁x̄]` (`ū = [xᵢ; 1]`,
+/// `x̄ = xᵢ`), so only the products of its non-zero entries are formed, each from the entries
+/// `regressor_w` stores and in the order of the dense products (`Σ_r W[r,a] W[r,b]`, r = 0, 1);
+/// the dense products only add exact zeros, which change nothing in sums that start at `+0`
+/// (such a sum is never `−0`). The same values, bit for bit, as `Σ WᵀW`, `Σ Wᵀe` (test:
+/// `frame_information_is_the_dense_products`).
+pub(crate) fn frame_information(
+    th: &Theta,
+    m34: f64,
+    x: &[Vector3<f64>],
+    y: &[Vector2<f64>],
+) -> (SMatrix<f64, N_THETA, N_THETA>, Theta, f64) {
+    let mut info = SMatrix::<f64, N_THETA, N_THETA>::zeros();
+    let mut g = Theta::zeros();
+    let mut e2 = 0.0;
+    for (xi, yi) in x.iter().zip(y.iter()) {
+        let e = projection_error(th, m34, xi, yi);
+        // W's non-zero entries, computed as `regressor_w` computes them: `−ū` (columns 0–3 of
+        // row 0 and 4–7 of row 1) and `−(−y_r x̄)` (columns 8–10 of row r).
+        let u = [-xi[0], -xi[1], -xi[2], -1.0];
+        let mut c0 = [0.0; 3];
+        let mut c1 = [0.0; 3];
+        for c in 0..3 {
+            c0[c] = -(-yi[0] * xi[c]);
+            c1[c] = -(-yi[1] * xi[c]);
+        }
+        for a in 0..4 {
+            for b in 0..4 {
+                let p = u[a] * u[b];
+                info[(a, b)] += p;
+                info[(4 + a, 4 + b)] += p;
+            }
+            for b in 0..3 {
+                let p0 = u[a] * c0[b];
+                let p1 = u[a] * c1[b];
+                info[(a, 8 + b)] += p0;
+                info[(8 + b, a)] += p0;
+                info[(4 + a, 8 + b)] += p1;
+                info[(8 + b, 4 + a)] += p1;
+            }
+            g[a] += u[a] * e[0];
+            g[4 + a] += u[a] * e[1];
+        }
+        for a in 0..3 {
+            for b in 0..3 {
+                info[(8 + a, 8 + b)] += c0[a] * c0[b] + c1[a] * c1[b];
+            }
+            g[8 + a] += c0[a] * e[0] + c1[a] * e[1];
+        }
+        e2 += e.norm_squared();
+    }
+    (info, g, e2)
 }
 
 /// Robust law, the prior metric `Γ'` of the information filter (R9a): `Γ` with the entries
@@ -373,7 +426,7 @@ pub fn rank_guard(
     let floor = params.epsilon() - params.phi();
     let inside = |t: &Theta| {
         let p = singularity_measure(t);
-        p.is_finite() && p * sign0 > 0.0 && p.abs() >= floor
+        finite(p) && p * sign0 > 0.0 && p.abs() >= floor
     };
     if inside(new) || !inside(old) {
         return (*new, false);
@@ -653,12 +706,36 @@ pub fn nominal_references_floored(
     depth_floor: f64,
     d: &mut NominalReferences,
 ) -> Result<bool> {
+    references(th, m34, lambda, inp, dims, pinv_cfg, depth_floor, d, true)
+}
+
+/// [`nominal_references_floored`]; `clear = false` writes only the used entries of `d` (the
+/// 2k×n block of `q_hat`, the first 2k of `z_r` and `h_hat`, the first n of `qdot`), for
+/// [`WangLiu`]'s own data, whose other entries stay zero: its sizes are fixed and nothing else
+/// writes there.
+#[allow(clippy::too_many_arguments)]
+fn references(
+    th: &Theta,
+    m34: f64,
+    lambda: f64,
+    inp: &StepInput<'_>,
+    dims: Dims,
+    pinv_cfg: &PinvConfig,
+    depth_floor: f64,
+    d: &mut NominalReferences,
+    clear: bool,
+) -> Result<bool> {
     let (k, n) = (dims.k(), dims.n());
     let mut floored = false;
-    d.qdot.as_mut_slice().fill(0.0);
-    d.qdot.as_mut_slice()[..n].copy_from_slice(&inp.qdot[..n]);
-    d.z_r.as_mut_slice().fill(0.0);
-    d.h_hat.as_mut_slice().fill(0.0);
+    if clear {
+        d.qdot.as_mut_slice().fill(0.0);
+        d.z_r.as_mut_slice().fill(0.0);
+        d.h_hat.as_mut_slice().fill(0.0);
+    }
+    // Element by element: n ≤ 7 moves are cheaper than a `memcpy` call.
+    for (a, b) in d.qdot.iter_mut().zip(&inp.qdot[..n]) {
+        *a = *b;
+    }
     for i in 0..k {
         let mut cz = depth(th, m34, &inp.x[i]);
         if depth_floor > 0.0 && (cz.is_nan() || cz < depth_floor) {
@@ -682,7 +759,11 @@ pub fn nominal_references_floored(
         d.z_r[2 * i] = zi[0];
         d.z_r[2 * i + 1] = zi[1];
     }
-    combined_matrix_q(th, m34, inp.y, inp.jacobians, dims, &mut d.q_hat)?;
+    if clear {
+        combined_matrix_q(th, m34, inp.y, inp.jacobians, dims, &mut d.q_hat)?;
+    } else {
+        combined_matrix_q_block(th, m34, inp.y, inp.jacobians, dims, &mut d.q_hat)?;
+    }
     d.pinv.factor(&d.q_hat, dims, pinv_cfg)?;
     d.qdot_r = d.pinv.solve(&d.q_hat, &d.z_r);
     if let Some(z0) = inp.qdot_null {
@@ -774,6 +855,32 @@ fn check_points(arg: &'static str, k: usize, v: &[Vector2<f64>]) -> Result<()> {
     }
 }
 
+/// `check_points` of `y`, `y_dot`, `y_d`, `yd_dot` in this order (the first failure is the
+/// error): when all four have length k, their finiteness in one pass over the points, else
+/// one slice after the other (test: `image_input_checks_are_the_sequential_ones`).
+pub(crate) fn check_image_inputs(k: usize, inp: &StepInput<'_>) -> Result<()> {
+    let sl = [inp.y, inp.y_dot, inp.y_d, inp.yd_dot];
+    if sl.iter().any(|v| v.len() != k) {
+        check_points("y", k, inp.y)?;
+        check_points("y_dot", k, inp.y_dot)?;
+        check_points("y_d", k, inp.y_d)?;
+        return check_points("yd_dot", k, inp.yd_dot);
+    }
+    let mut ok = [true; 4];
+    for (((y, yv), yd), ydd) in inp.y.iter().zip(inp.y_dot).zip(inp.y_d).zip(inp.yd_dot) {
+        ok[0] &= all_finite(y.as_slice());
+        ok[1] &= all_finite(yv.as_slice());
+        ok[2] &= all_finite(yd.as_slice());
+        ok[3] &= all_finite(ydd.as_slice());
+    }
+    for (good, arg) in ok.iter().zip(["y", "y_dot", "y_d", "yd_dot"]) {
+        if !good {
+            return Err(UvsError::NonFinite { arg });
+        }
+    }
+    Ok(())
+}
+
 /// The terms both adaptive laws compute the same way after the nominal references: q̈_r as the
 /// dirty derivative of q̇_r (backward Euler of s/(τ s + 1)), the potential of eq. (26) and its
 /// gradient, and the image part of the torque, eq. (34). Returns q̈_r.
@@ -835,11 +942,24 @@ impl WangLiu {
     /// the error alike, `docs/theory.md`, R6); non-finite or wrong-length input is ignored.
     pub fn set_adaptation_velocity(&mut self, v: &[Vector2<f64>]) {
         let k = self.model.dims.k();
-        if v.len() == k && v.iter().all(|p| p.iter().all(|c| c.is_finite())) {
-            let mut a = [Vector2::zeros(); K_MAX];
-            a[..k].copy_from_slice(v);
-            self.adapt_ydot = Some(a);
+        let mut finite = true;
+        for p in v {
+            finite &= all_finite(p.as_slice());
         }
+        if v.len() == k && finite {
+            // Entries k.. are never read: an existing array is overwritten in place.
+            let a = self.adapt_ydot.get_or_insert([Vector2::zeros(); K_MAX]);
+            for (d, s) in a.iter_mut().zip(v) {
+                *d = *s;
+            }
+        }
+    }
+
+    /// Whether a step reads the velocities of [`Self::set_adaptation_velocity`]: only the
+    /// robust law's velocity-prediction term does (`b3 > 0`, without the information filter).
+    pub fn uses_adaptation_velocity(&self) -> bool {
+        let rls = self.robust.memory_s > 0.0;
+        self.model.law == AdaptiveLaw::Robust && self.robust.b3 > 0.0 && !rls
     }
 
     /// Sets the robust law's parameters (validated).
@@ -905,7 +1025,7 @@ impl WangLiu {
         let (k, n) = (dims.k(), dims.n());
         let m34 = self.model.m34;
         let g = &self.model.gains;
-        if !dt.is_finite() || dt <= 0.0 {
+        if !positive_finite(dt) {
             return Err(UvsError::Domain {
                 arg: "dt",
                 reason: "must be positive and finite",
@@ -919,10 +1039,7 @@ impl WangLiu {
         for ji in inp.jacobians {
             check_finite("jacobians", ji.as_slice())?;
         }
-        check_points("y", k, inp.y)?;
-        check_points("y_dot", k, inp.y_dot)?;
-        check_points("y_d", k, inp.y_d)?;
-        check_points("yd_dot", k, inp.yd_dot)?;
+        check_image_inputs(k, inp)?;
         check_len("qdot", n, inp.qdot.len())?;
         check_finite("qdot", inp.qdot)?;
 
@@ -1006,7 +1123,7 @@ impl WangLiu {
         let floor = 0.5 * self.z_min;
         let d = &mut self.data;
         let mut regularised = false;
-        match nominal_references_floored(
+        match references(
             &th,
             m34,
             g.lambda,
@@ -1015,6 +1132,7 @@ impl WangLiu {
             &self.model.pinv,
             floor,
             &mut d.r,
+            false,
         ) {
             Ok(floored) => regularised |= floored || d.r.pinv.damping() > 0.0,
             Err(_) => {
@@ -1110,7 +1228,8 @@ impl WangLiu {
             // are `+0` and so is `M⁻¹·0` (the triangular solves of a `+0` vector stay `+0`):
             // the solve is skipped, and `θ̂̇` keeps the `−0` entries `−r` would give (test:
             // `zero_braces_skip_the_filter_solve_bit_for_bit`).
-            if !braces.as_slice().iter().all(|b| b.to_bits() == 0) {
+            let any_bit = braces.iter().fold(0u64, |acc, b| acc | b.to_bits());
+            if any_bit != 0 {
                 if let Some(r) = self.info.solve(&braces) {
                     d.theta_rate = -r;
                 }

@@ -1082,3 +1082,196 @@ fn regressor_scaled_gamma_normalises_the_w_columns() {
     assert!(gamma_from_regressor_scale(&s.x, &s.y[..2], 1.0).is_err());
     assert!(gamma_from_regressor_scale(&[Vector3::zeros()], &[Vector2::zeros()], 1.0).is_err());
 }
+
+/// [`positive_finite`] is `v.is_finite() && v > 0.0`, and [`finite`] is `v.is_finite()`, on every class of `f64` (zeros of both
+/// signs, subnormals, the extremes and their neighbours, infinities, NaNs of both signs with
+/// payloads) and on 100,000 random bit patterns.
+#[test]
+fn positive_finite_is_the_float_test_on_every_class() {
+    let classes = [
+        0.0,
+        -0.0,
+        f64::MIN_POSITIVE,
+        f64::from_bits(1),
+        f64::from_bits(2),
+        -f64::from_bits(1),
+        f64::from_bits(0x000f_ffff_ffff_ffff),
+        -f64::from_bits(0x000f_ffff_ffff_ffff),
+        1.0,
+        -3.5,
+        f64::MAX,
+        f64::from_bits(f64::MAX.to_bits() - 1),
+        f64::MIN,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::NAN,
+        -f64::NAN,
+        f64::from_bits(0x7ff0_0000_0000_0001),
+        f64::from_bits(0x7fff_ffff_ffff_ffff),
+        f64::from_bits(0xfff8_dead_beef_0001),
+        f64::from_bits(u64::MAX),
+    ];
+    let want = |v: f64| v.is_finite() && v > 0.0;
+    for c in classes {
+        assert_eq!(positive_finite(c), want(c), "{c:?} ({:#x})", c.to_bits());
+        assert_eq!(finite(c), c.is_finite(), "{c:?} ({:#x})", c.to_bits());
+    }
+    let mut rng = Rng(0x05ee_d0ff_1a7e);
+    for _ in 0..100_000 {
+        let v = f64::from_bits(rng.u64());
+        assert_eq!(positive_finite(v), want(v), "{:#x}", v.to_bits());
+        assert_eq!(finite(v), v.is_finite(), "{:#x}", v.to_bits());
+    }
+}
+
+/// `ImageVelocityEstimator::update` (trackers updated in place after the up-front checks) is
+/// the copy-then-commit update it replaced: the same result and the same trackers, bit for bit,
+/// after every frame of random sequences with repeated, decreasing, non-finite capture times,
+/// non-finite points, gaps beyond `max_gap` and both tracker starts.
+#[test]
+fn estimator_update_in_place_is_the_atomic_copy() {
+    let mut rng = Rng(0x0e57_0a7e);
+    for trial in 0..400 {
+        let k = rng.int(1, K_MAX);
+        let cfg = AlphaBetaConfig {
+            start: if trial % 2 == 0 {
+                TrackerStart::Rest
+            } else {
+                TrackerStart::Differences
+            },
+            ..AlphaBetaConfig::fading_memory(rng.uniform(0.1, 0.9), 0.1, 0.25)
+        };
+        let mut est = ImageVelocityEstimator::new(cfg, k).unwrap();
+        let mut reference = [ImagePointTracker::default(); K_MAX];
+        let mut t = 0.0;
+        for _ in 0..40 {
+            t += match rng.int(0, 9) {
+                0 => 0.0,
+                1 => -0.01,
+                2 => 0.2,
+                _ => rng.uniform(0.005, 0.05),
+            };
+            let mut ts = t;
+            let mut y: Vec<Vector2<f64>> = (0..k)
+                .map(|_| Vector2::new(rng.uniform(-300.0, 300.0), rng.uniform(-300.0, 300.0)))
+                .collect();
+            match rng.int(0, 30) {
+                0 => ts = f64::NAN,
+                1 => ts = f64::INFINITY,
+                2 => y[rng.int(0, k - 1)][1] = f64::NAN,
+                _ => {}
+            }
+            // The update it replaced: every tracker on a copy, committed if all succeed.
+            let want = (|| -> crate::Result<()> {
+                crate::error::check_len("y", k, y.len())?;
+                for yi in &y {
+                    crate::error::check_finite("y", yi.as_slice())?;
+                }
+                let mut next = reference;
+                for (tr, yi) in next.iter_mut().zip(y.iter()) {
+                    tr.update(&cfg, ts, yi)?;
+                }
+                reference = next;
+                Ok(())
+            })();
+            let got = est.update(ts, &y);
+            assert_eq!(got, want, "trial {trial}");
+            for i in 0..k {
+                assert_eq!(
+                    est.tracker(i),
+                    Some(&reference[i]),
+                    "trial {trial}, point {i}"
+                );
+            }
+        }
+    }
+}
+
+/// `kernels::transpose_mul` (all columns in one pass over the rows) is the dot product per
+/// column it replaced in `image_feedback_torque` and `Pinv::solve`, bit for bit, for every
+/// n ∈ 0..=7 and rows ∈ 0..=16 (entries outside the block random, never read), and leaves the
+/// entries n.. zero.
+#[test]
+fn transpose_mul_is_the_dot_per_column() {
+    let mut rng = Rng(0x07a9_5e01);
+    for trial in 0..3000 {
+        let n = trial % (N_MAX + 1);
+        let rows = rng.int(0, R_MAX);
+        let q = QMatrix::from_fn(|_, _| rng.uniform(-10.0, 10.0));
+        let v = ImageVector::from_fn(|_, _| rng.uniform(-10.0, 10.0));
+        let got = transpose_mul(&q, rows, n, v.as_slice());
+        for a in 0..N_MAX {
+            let mut acc = 0.0;
+            if a < n {
+                for r in 0..rows {
+                    acc += q[(r, a)] * v[r];
+                }
+            }
+            assert_eq!(
+                got[a].to_bits(),
+                acc.to_bits(),
+                "trial {trial}: n {n}, rows {rows}, {a}"
+            );
+        }
+    }
+}
+
+/// The fused image-input checks of `WangLiu::step` return what the four sequential
+/// length-and-finiteness checks returned, on random inputs with wrong lengths and non-finite
+/// entries in any of the slices (several at once included).
+#[test]
+fn image_input_checks_are_the_sequential_ones() {
+    let mut rng = Rng(0x0c4e_c5ed);
+    let args = ["y", "y_dot", "y_d", "yd_dot"];
+    for trial in 0..5000 {
+        let k = rng.int(1, K_MAX);
+        let mut v: Vec<Vec<Vector2<f64>>> = (0..4)
+            .map(|_| {
+                let len = if rng.int(0, 9) == 0 {
+                    rng.int(0, K_MAX)
+                } else {
+                    k
+                };
+                (0..len)
+                    .map(|_| Vector2::new(rng.uniform(-9.0, 9.0), rng.uniform(-9.0, 9.0)))
+                    .collect()
+            })
+            .collect();
+        for s in v.iter_mut() {
+            if !s.is_empty() && rng.int(0, 4) == 0 {
+                let i = rng.int(0, s.len() - 1);
+                s[i][rng.int(0, 1)] = [f64::NAN, f64::INFINITY, f64::NEG_INFINITY][rng.int(0, 2)];
+            }
+        }
+        let inp = StepInput {
+            x: &[],
+            jacobians: &[],
+            y: &v[0],
+            y_dot: &v[1],
+            qdot: &[],
+            y_d: &v[2],
+            yd_dot: &v[3],
+            qdot_null: None,
+        };
+        let mut want = Ok(());
+        for (s, arg) in v.iter().zip(args) {
+            if s.len() != k {
+                want = Err(UvsError::Shape {
+                    arg,
+                    expected: k,
+                    got: s.len(),
+                });
+                break;
+            }
+            if !s.iter().all(|p| p.iter().all(|c| c.is_finite())) {
+                want = Err(UvsError::NonFinite { arg });
+                break;
+            }
+        }
+        assert_eq!(
+            controller::check_image_inputs(k, &inp),
+            want,
+            "trial {trial}"
+        );
+    }
+}

@@ -202,6 +202,12 @@ impl ImagePointTracker {
     /// `(ŷ(t), ẏ̂(t))`, extrapolated from the last capture.
     pub fn estimate(&self, cfg: &AlphaBetaConfig, t: f64) -> Result<(Vector2<f64>, Vector2<f64>)> {
         check_finite("t", &[t])?;
+        self.extrapolate(cfg, t)
+    }
+
+    /// [`Self::estimate`] for a `t` already checked finite.
+    #[inline]
+    fn extrapolate(&self, cfg: &AlphaBetaConfig, t: f64) -> Result<(Vector2<f64>, Vector2<f64>)> {
         if self.count == 0 {
             return Err(UvsError::Domain {
                 arg: "t",
@@ -381,11 +387,22 @@ impl ImageVelocityEstimator {
         for yi in y {
             check_finite("y", yi.as_slice())?;
         }
-        let mut next = self.trackers;
-        for (tr, yi) in next.iter_mut().zip(y.iter()) {
+        // A tracker's update fails only on a non-finite t or y, or a capture time not after its
+        // last one (`ImagePointTracker::update`): all checked here first, with the same errors,
+        // so the trackers are updated in place and nothing changes on error (no copy of the
+        // K_MAX trackers).
+        check_finite("t", &[t])?;
+        for tr in &self.trackers[..self.k] {
+            if tr.count != 0 && t - tr.t <= 0.0 {
+                return Err(UvsError::Domain {
+                    arg: "t",
+                    reason: "capture times must increase",
+                });
+            }
+        }
+        for (tr, yi) in self.trackers.iter_mut().zip(y.iter()) {
             tr.update(&self.cfg, t, yi)?;
         }
-        self.trackers = next;
         Ok(())
     }
 
@@ -398,10 +415,11 @@ impl ImageVelocityEstimator {
     ) -> Result<()> {
         check_len("y_out", self.k, y_out.len())?;
         check_len("v_out", self.k, v_out.len())?;
-        for i in 0..self.k {
-            let (y, v) = self.trackers[i].estimate(&self.cfg, t)?;
-            y_out[i] = y;
-            v_out[i] = v;
+        check_finite("t", &[t])?;
+        for ((tr, yo), vo) in self.trackers.iter().zip(y_out).zip(v_out) {
+            let (y, v) = tr.extrapolate(&self.cfg, t)?;
+            *yo = y;
+            *vo = v;
         }
         Ok(())
     }
