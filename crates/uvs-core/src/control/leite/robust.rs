@@ -2013,6 +2013,15 @@ pub(super) mod tests {
         let v = joint_limit_velocity(&Vector4::new(0.0, 1.9, -1.9, 1.0), &lim, 0.35, 2.0);
         assert_eq!(v[0], 0.0);
         assert!(v[1] < 0.0 && v[2] > 0.0 && v[3] == 0.0);
+        // Exactly on the lower margin's edge of a range narrower than two margins: the lower
+        // term is zero there, so the upper one pushes (−k (θ − (hi − m))/m = −0.5 k).
+        let v = joint_limit_velocity(
+            &Vector4::new(0.2, 0.0, 0.0, 0.0),
+            &[[0.0, 0.3]; 4],
+            0.2,
+            2.0,
+        );
+        assert!((v[0] + 1.0).abs() < 1e-12, "{}", v[0]);
     }
 
     /// R14: `b_i = min(u_max, r q̇_max,i)`; the per-joint bound keeps the direction of `u`, puts
