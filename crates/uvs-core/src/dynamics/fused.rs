@@ -359,6 +359,19 @@ impl<const N: usize> SlotineLiKernel<N> {
         self.z_axes
     }
 
+    /// Joint i's rotation as [`DhRot`] from `(sin q_i, cos q_i)` (a DH kernel: `twist` is set).
+    #[inline(always)]
+    fn dh_rot(&self, i: usize, s: f64, c: f64) -> DhRot {
+        let j = &self.joints[i];
+        let (ca, sa) = j.twist.unwrap_or((1.0, 0.0));
+        DhRot {
+            ca,
+            sa,
+            c,
+            s: j.axis[2] * s,
+        }
+    }
+
     /// Whether moreover every tree rotation is a rotation about x, so that
     /// [`SlotineLiKernel::torque_and_gradient`] applies the joint rotations as `Rx(α) Rz(q)`
     /// (the same values to rounding as the assembled matrices).
@@ -433,17 +446,7 @@ impl<const N: usize> SlotineLiKernel<N> {
             sc[i] = [s, c];
         }
         if self.dh {
-            let rotation = |i: usize| {
-                let j = &self.joints[i];
-                let [s, c] = sc[i];
-                let (ca, sa) = j.twist.unwrap_or((1.0, 0.0));
-                DhRot {
-                    ca,
-                    sa,
-                    c,
-                    s: j.axis[2] * s,
-                }
-            };
+            let rotation = |i: usize| self.dh_rot(i, sc[i][0], sc[i][1]);
             self.run::<true, _>(rotation, dq, dq_r, ddq_r, params, sigma, tau, grad);
         } else if self.z_axes {
             // Axis ±z: `I + K²` keeps only the third column and `K²`, `K` only the first two,
@@ -726,15 +729,8 @@ impl<const N: usize> SlotineLiKernel<N> {
             r
         };
         let dh_rot = |i: usize| {
-            let j = &self.joints[i];
             let (s, c) = crate::sincos::sin_cos(q[i]);
-            let (ca, sa) = j.twist.unwrap_or((1.0, 0.0));
-            DhRot {
-                ca,
-                sa,
-                c,
-                s: j.axis[2] * s,
-            }
+            self.dh_rot(i, s, c)
         };
         let x = (dq, dq_r, ddq_r, params, sigma);
         match (self.z_axes, w_from_v, dh) {
