@@ -65,11 +65,20 @@ pub fn check_finite(arg: &'static str, values: &[f64]) -> Result<()> {
 /// Whether every value is finite: the branch-free test of [`check_finite`].
 #[inline]
 pub fn all_finite(values: &[f64]) -> bool {
+    all_finite_in([values])
+}
+
+/// Whether every value of every slice is finite: [`all_finite`]'s carries of all the slices
+/// OR-ed, one test at the end (no branch per slice).
+#[inline]
+pub fn all_finite_in<const K: usize>(slices: [&[f64]; K]) -> bool {
     const EXP: u64 = 0x7ff0_0000_0000_0000;
     const EXP_ONE: u64 = 0x0010_0000_0000_0000;
     let mut carry = 0u64;
-    for v in values {
-        carry |= (v.to_bits() & EXP).wrapping_add(EXP_ONE);
+    for values in slices {
+        for v in values {
+            carry |= (v.to_bits() & EXP).wrapping_add(EXP_ONE);
+        }
     }
     carry >> 63 == 0
 }
@@ -130,6 +139,10 @@ mod tests {
                 let mut v = [1.0, -2.0, 0.5, 7.0, -0.0];
                 v[pos] = c;
                 assert_eq!(check_finite("x", &v).is_ok(), want(&v), "{c:?} at {pos}");
+                // The same value in any of three slices (one of them empty).
+                let (a, b) = v.split_at(pos.min(3));
+                assert_eq!(all_finite_in([a, &[], b]), want(&v), "{c:?} at {pos}");
+                assert_eq!(all_finite_in([b, a]), want(&v), "{c:?} at {pos}");
             }
         }
         let mut s = 0x9e37_79b9_7f4a_7c15u64;

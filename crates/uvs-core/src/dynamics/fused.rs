@@ -311,7 +311,7 @@ fn inertia_mul(p: &[f64; 10], u: &S6) -> S6 {
     }
 }
 
-use crate::error::all_finite;
+use crate::error::all_finite_in;
 
 impl<const N: usize> SlotineLiKernel<N> {
     /// The kernel of `model` (dof `N`) in the joint convention `q_model = sign ∘ θ` (entries
@@ -771,12 +771,7 @@ impl<const N: usize> SlotineLiKernel<N> {
     ) -> Result<()> {
         if params.len() == 10 * N
             && grad.len() == 10 * N
-            && all_finite(q)
-            && all_finite(dq)
-            && all_finite(dq_r)
-            && all_finite(ddq_r)
-            && all_finite(sigma)
-            && all_finite(params)
+            && all_finite_in([q, dq, dq_r, ddq_r, sigma, params])
         {
             return Ok(());
         }

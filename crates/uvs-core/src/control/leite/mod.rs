@@ -418,6 +418,9 @@ pub struct LeiteController<R: SlotineLiRegressor<4>> {
     regressor: R,
     state: LeiteState,
     grad: Vec<f64>,
+    /// The robust step's next `â_d`, kept only when every entry is finite (swapped with
+    /// `state.a_d`: no copy, no allocation).
+    a_d_next: Vec<f64>,
     robust: robust::RobustState,
 }
 
@@ -459,7 +462,7 @@ impl<R: SlotineLiRegressor<4>> LeiteController<R> {
             lambda2: 0.0,
             initialized: false,
         };
-        let robust = robust::RobustState::new(&a_perp0, &a_z0, gains.robust.param_ratio, axis);
+        let robust = robust::RobustState::new(&a_perp0, &a_z0, &gains.robust, axis);
         Ok(LeiteController {
             gains,
             axis,
@@ -467,6 +470,7 @@ impl<R: SlotineLiRegressor<4>> LeiteController<R> {
             regressor,
             state,
             grad: vec![0.0; n],
+            a_d_next: vec![0.0; n],
             robust,
         })
     }

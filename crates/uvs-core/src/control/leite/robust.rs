@@ -925,6 +925,8 @@ pub struct RobustState {
     pub id_done: bool,
     /// R13: the integral of the centroid error.
     pub z_xy: Vector2<f64>,
+    /// R14: the per-joint command bounds ([`velocity_bounds`] of the gains).
+    pub velocity_bounds: Vector4<f64>,
     /// R17: the projective camera estimate and its filter.
     pub proj: ProjParams,
     pub pfilt: PositionFilter,
@@ -935,13 +937,16 @@ pub struct RobustState {
 }
 
 impl RobustState {
+    /// The state at the start, for the robust gains `rg` (R14's bounds computed once).
     pub fn new(
         a_perp0: &Vector6<f64>,
         a_z0: &Vector3<f64>,
-        rho: f64,
+        rg: &RobustGains,
         axis: crate::camera::OpticalAxis,
     ) -> Self {
+        let rho = rg.param_ratio;
         RobustState {
+            velocity_bounds: velocity_bounds(rg.u_max, rg.velocity_ratio, &rg.joint_velocity),
             events: Events::default(),
             a_ref: 0.0,
             w_a: 1.0,
@@ -1229,8 +1234,7 @@ impl<R: SlotineLiRegressor<4>> LeiteController<R> {
                         .0;
                     }
                     // R11 + R14: the direction-preserving velocity bound, per joint.
-                    let vb = velocity_bounds(rg.u_max, rg.velocity_ratio, &rg.joint_velocity);
-                    let u = limit_command_per_joint(&u, &vb);
+                    let u = limit_command_per_joint(&u, &rs.velocity_bounds);
                     (st.e_xy, st.e_o, st.e_a) = output_errors(&p_v, &st.p_hat_xy, &r.p_vd);
                     let jpu = jp * u;
                     let jzu = (jz * u)[0];
@@ -1325,16 +1329,19 @@ impl<R: SlotineLiRegressor<4>> LeiteController<R> {
             st.a_z = pz;
         }
         if !hold && st.vision_ok {
-            let ok = all_finite(&self.grad);
-            if ok {
-                for ((a, gr), gam) in st
-                    .a_d
-                    .iter_mut()
-                    .zip(self.grad.iter())
-                    .zip(g.gamma_d.iter())
-                {
-                    *a -= dt * gam * gr;
-                }
+            // `â_d − dt Γ_d Y_dᵀσ` into the spare buffer, taken only when every entry is finite
+            // (a non-finite gradient, or one that overflows `â_d`, leaves `â_d` as it was).
+            let next = &mut self.a_d_next;
+            for (((n, a), gr), gam) in next
+                .iter_mut()
+                .zip(st.a_d.iter())
+                .zip(self.grad.iter())
+                .zip(g.gamma_d.iter())
+            {
+                *n = a - dt * gam * gr;
+            }
+            if all_finite(next) {
+                std::mem::swap(&mut st.a_d, next);
             }
         }
         let dq_r_next = if g.ref_filter_tau > 0.0 {
