@@ -197,6 +197,26 @@ pub fn feature_jacobian(
     out
 }
 
+/// Leite–Lizarralde eq. (1) applied to a joint vector `x`, without forming `J_v`:
+/// `J_v x = [a_v^{1/2}(J⊥x − (p_xy − o_c) J_z x); −2 a_v^{3/2} J_z x]` (the same product to
+/// rounding as [`feature_jacobian`]`· x`; test `feature_jacobian_mul_is_the_product`).
+pub fn feature_jacobian_mul(
+    j_perp: &Matrix2x4<f64>,
+    j_z: &RowVector4<f64>,
+    p_v: &Vector3<f64>,
+    o_c: &Vector2<f64>,
+    x: &Vector4<f64>,
+) -> Vector3<f64> {
+    let r = p_v[2].sqrt();
+    let jpx = j_perp * x;
+    let jzx = j_z.dot(&x.transpose());
+    Vector3::new(
+        r * (jpx[0] - (p_v[0] - o_c[0]) * jzx),
+        r * (jpx[1] - (p_v[1] - o_c[1]) * jzx),
+        -2.0 * p_v[2] * r * jzx,
+    )
+}
+
 fn trig_of(theta: &Vector4<f64>) -> Result<Trig> {
     check_finite("theta", theta.as_slice())?;
     Ok(Trig::new(theta))
@@ -437,6 +457,30 @@ mod tests {
                         pred[i]
                     );
                 }
+            }
+        }
+    }
+
+    #[test]
+    fn feature_jacobian_mul_is_the_product() {
+        let mut s = 91;
+        for _ in 0..2000 {
+            let jp = Matrix2x4::from_fn(|_, _| 400.0 * (lcg(&mut s) - 0.5));
+            let jz = RowVector4::from_fn(|_, _| 0.01 * (lcg(&mut s) - 0.5));
+            let p_v = Vector3::new(640.0 * lcg(&mut s), 480.0 * lcg(&mut s), 1e4 * lcg(&mut s));
+            let o_c = Vector2::new(320.0, 240.0);
+            let x = v4(&mut s, 1.0);
+            let want = feature_jacobian(&jp, &jz, &p_v, &o_c) * x;
+            let got = feature_jacobian_mul(&jp, &jz, &p_v, &o_c, &x);
+            // Rounding of two different orders of the same products (entries of J_v·x).
+            let scale = feature_jacobian(&jp, &jz, &p_v, &o_c).abs() * x.abs();
+            for i in 0..3 {
+                assert!(
+                    (got[i] - want[i]).abs() <= 8.0 * f64::EPSILON * scale[i],
+                    "row {i}: {} vs {}",
+                    got[i],
+                    want[i]
+                );
             }
         }
     }

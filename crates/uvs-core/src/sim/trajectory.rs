@@ -18,13 +18,18 @@ pub struct Translation {
 
 impl Translation {
     /// `(p_vd, ṗ_vd)` at time `t`.
+    ///
+    /// One `sin_cos`, of the half angle: `sin ωt = 2 sin(ωt/2) cos(ωt/2)` and
+    /// `1 − cos ωt = 2 sin²(ωt/2)` (no cancellation where `cos ωt ≈ 1`).
     pub fn at(&self, t: f64) -> (Vector3<f64>, Vector3<f64>) {
         let w = 2.0 * PI / self.period_s;
-        let (s, c) = crate::sincos::sin_cos(w * t);
         let (s2, c2) = crate::sincos::sin_cos(0.5 * w * t);
+        let s = 2.0 * s2 * c2;
+        let one_minus_c = 2.0 * s2 * s2;
+        let c = 1.0 - one_minus_c;
         let p = Vector3::new(
             self.center.x + self.amplitude.x * s,
-            self.center.y + self.amplitude.y * (1.0 - c),
+            self.center.y + self.amplitude.y * one_minus_c,
             self.area * (1.0 + self.area_ratio * s2),
         );
         let dp = Vector3::new(
@@ -83,6 +88,20 @@ mod tests {
             assert!((fd - tr.at(t).1).norm() < 1e-6);
             let fd = (ci.at(t + h).0 - ci.at(t - h).0) / (2.0 * h);
             assert!((fd - ci.at(t).1).norm() < 1e-6);
+        }
+        // The half-angle forms equal the doc's `c + A sin ωt`, `c + A(1 − cos ωt)`,
+        // `A ω cos ωt` to rounding, over many periods.
+        let w = 2.0 * PI / tr.period_s;
+        for k in 0..2000 {
+            let t = 0.0137 * k as f64;
+            let (p, dp) = tr.at(t);
+            let (s, c) = (w * t).sin_cos();
+            let want_p = [300.0 + 40.0 * s, 200.0 + 30.0 * (1.0 - c)];
+            let want_dp = [40.0 * w * c, 30.0 * w * s];
+            for i in 0..2 {
+                assert!((p[i] - want_p[i]).abs() < 1e-12 * 300.0, "t {t}: p[{i}]");
+                assert!((dp[i] - want_dp[i]).abs() < 1e-13 * 40.0, "t {t}: dp[{i}]");
+            }
         }
         // The paper's circle starts at (265, 130).
         assert!((ci.at(0.0).0 - Vector2::new(265.0, 130.0)).norm() < 1e-12);

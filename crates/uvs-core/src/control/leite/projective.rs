@@ -183,6 +183,58 @@ pub fn measured_outputs(p_v: &Vector3<f64>, o_c: &nalgebra::Vector2<f64>) -> Opt
     ))
 }
 
+/// `A⁻¹b` for a symmetric positive definite `A` (10×10, the lower triangle read) by its
+/// `LDLᵀ` factorisation (Crout order: no square root, one division per pivot, the other
+/// entries multiplied by its reciprocal; fixed size, no allocation), then `L y = b`,
+/// `D z = y`, `Lᵀx = z`. The same solution as nalgebra's Cholesky to rounding (test
+/// `spd_solve_equals_cholesky`). `None` when a pivot is not positive and finite (not
+/// positive definite, or not finite).
+pub fn spd_solve(a: &SMatrix<f64, N_PHI, N_PHI>, b: &Phi) -> Option<Phi> {
+    const N: usize = N_PHI;
+    // l[i][j] (j < i): the unit lower factor; u[i][j] = l[i][j] d_j; rd[j] = 1/d_j.
+    let mut l = [[0.0; N]; N];
+    let mut u = [[0.0; N]; N];
+    let mut rd = [0.0; N];
+    for j in 0..N {
+        let mut d = a[(j, j)];
+        for k in 0..j {
+            d -= l[j][k] * u[j][k];
+        }
+        if !(d > 0.0 && d < f64::INFINITY) {
+            return None;
+        }
+        let r = 1.0 / d;
+        rd[j] = r;
+        for i in j + 1..N {
+            let mut s = a[(i, j)];
+            for k in 0..j {
+                s -= l[i][k] * u[j][k];
+            }
+            u[i][j] = s;
+            l[i][j] = s * r;
+        }
+    }
+    let mut x = *b;
+    for i in 0..N {
+        let mut s = x[i];
+        for k in 0..i {
+            s -= l[i][k] * x[k];
+        }
+        x[i] = s;
+    }
+    for i in 0..N {
+        x[i] *= rd[i];
+    }
+    for i in (0..N).rev() {
+        let mut s = x[i];
+        for k in i + 1..N {
+            s -= l[k][i] * x[k];
+        }
+        x[i] = s;
+    }
+    Some(x)
+}
+
 /// Settings of [`PositionFilter`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FilterGains {
@@ -213,7 +265,7 @@ fn is_tilt_term(j: usize, k: usize) -> bool {
 ///   `P_k = ε diag(π_k)` fixed at the first frame, `ε = |φ|²/10`, `π_kj = prior_frames` on
 ///   Table 1's terms of output `k`, `tilt_prior_frames` on the others, `r·prior_frames` on
 ///   the constant),
-/// * `Θ_k ← Θ_k − M_k⁺⁻¹φ e_k` (Cholesky of the 10×10 `M_k⁺`: fixed size, no allocation).
+/// * `Θ_k ← Θ_k − M_k⁺⁻¹φ e_k` (the `LDLᵀ` solve [`spd_solve`] of the 10×10 `M_k⁺`: fixed size, no allocation).
 ///
 /// With `V = ½ Σ_k ΔΘ_kᵀ M_k ΔΘ_k` (`ΔΘ = Θ − Θ*`, `y = Θ*ᵀφ + n`) and `A_k = λR + P_k`:
 /// `2V⁺ = Σ_k (ΔΘ_kᵀA_kΔΘ_k − q_k + n_k²)`, `q_k = e_k²/(1 + φᵀA_k⁻¹φ)` exactly, so a frame
@@ -318,10 +370,10 @@ impl PositionFilter {
                 for j in 0..N_PHI {
                     m[(j, j)] += self.prior[(j, k)];
                 }
-                let Some(chol) = nalgebra::linalg::Cholesky::new(m) else {
+                let Some(g) = spd_solve(&m, phi) else {
                     return false;
                 };
-                gain = chol.solve(phi);
+                gain = g;
             }
             let h = gain * e[k];
             if !h.iter().all(|v| v.is_finite()) {
@@ -340,6 +392,61 @@ impl PositionFilter {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// `spd_solve` against nalgebra's Cholesky on random SPD matrices over 12 decades of
+    /// conditioning (`A = QΛQᵀ + φφᵀ`-like: Gram matrices of random regressors plus a
+    /// diagonal prior): the solutions agree within `1e3 ε κ(A)` relative, `A x = b` holds to
+    /// the same, and a matrix that is not positive definite (a negative or zero or NaN pivot)
+    /// gives `None` as the Cholesky does.
+    #[test]
+    fn spd_solve_equals_cholesky() {
+        let mut s = 0x5eed_cafe_u64;
+        let mut rnd = || {
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((s >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
+        };
+        for case in 0..300 {
+            let frames = 1 + case % 40;
+            let mut a = SMatrix::<f64, N_PHI, N_PHI>::zeros();
+            for _ in 0..frames {
+                let phi = Phi::from_fn(|_, _| rnd());
+                a += phi * phi.transpose() * 10f64.powf(3.0 * rnd());
+            }
+            let floor = 10f64.powf(-6.0 + 3.0 * rnd());
+            for j in 0..N_PHI {
+                a[(j, j)] += floor * (1.0 + rnd().abs());
+            }
+            let b = Phi::from_fn(|_, _| rnd());
+            let want = nalgebra::linalg::Cholesky::new(a).unwrap().solve(&b);
+            let got = spd_solve(&a, &b).unwrap();
+            let ev = a.symmetric_eigenvalues();
+            let kappa = ev.max() / ev.min();
+            let tol = 1e3 * f64::EPSILON * kappa;
+            assert!(
+                (got - want).norm() <= tol * want.norm(),
+                "case {case}: κ {kappa:e}, |Δ| {:e}",
+                (got - want).norm() / want.norm()
+            );
+            assert!((a * got - b).norm() <= tol * a.norm() * got.norm());
+        }
+        // Not positive definite: an indefinite matrix, a zero pivot, a NaN, an infinity.
+        let mut a = SMatrix::<f64, N_PHI, N_PHI>::identity();
+        a[(3, 3)] = -1.0;
+        assert!(spd_solve(&a, &Phi::repeat(1.0)).is_none());
+        assert!(nalgebra::linalg::Cholesky::new(a).is_none());
+        a[(3, 3)] = 0.0;
+        assert!(spd_solve(&a, &Phi::repeat(1.0)).is_none());
+        let mut a = SMatrix::<f64, N_PHI, N_PHI>::identity();
+        a[(9, 0)] = 2.0; // lower triangle read: pivot 9 becomes 1 − 4 < 0
+        assert!(spd_solve(&a, &Phi::repeat(1.0)).is_none());
+        a[(9, 0)] = f64::NAN;
+        assert!(spd_solve(&a, &Phi::repeat(1.0)).is_none());
+        let mut a = SMatrix::<f64, N_PHI, N_PHI>::identity();
+        a[(5, 5)] = f64::INFINITY;
+        assert!(spd_solve(&a, &Phi::repeat(1.0)).is_none());
+    }
     use crate::leite::{j_perp_trig, j_z_trig};
     use nalgebra::{Vector2, Vector4};
 
@@ -566,7 +673,7 @@ mod tests {
                     for j in 0..N_PHI {
                         m[(j, j)] += f.prior[(j, c)];
                     }
-                    let h = m.cholesky().unwrap().solve(&phi) * e[c];
+                    let h = spd_solve(&m, &phi).unwrap() * e[c];
                     for j in 0..N_PHI {
                         want[(j, c)] -= h[j];
                     }

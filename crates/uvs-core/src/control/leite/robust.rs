@@ -46,7 +46,8 @@ use crate::control::{saturate, SlotineLiRegressor};
 use crate::error::all_finite;
 use crate::gen3::Trig;
 use crate::leite::{
-    feature_jacobian, j_perp_trig, j_z_trig, y_bar_perp_from, y_bar_z_from, y_perp_trig, y_z_trig,
+    feature_jacobian, feature_jacobian_mul, j_perp_trig, j_z_trig, y_bar_perp_from, y_bar_z_from,
+    y_perp_trig, y_z_trig,
 };
 use nalgebra::{
     Matrix2x4, Matrix3, Matrix3x4, Matrix4, Matrix4x3, RowVector4, Vector2, Vector3, Vector4,
@@ -830,7 +831,13 @@ pub fn predict_features(
     j_v: &Matrix3x4<f64>,
     dtheta: &Vector4<f64>,
 ) -> Vector3<f64> {
-    let p = p_meas + j_v * dtheta;
+    predicted_features(p_meas, &(j_v * dtheta))
+}
+
+/// [`predict_features`] with the first-order change `dp = Ĵ_v(θ − θ_c)` given (e.g. by
+/// [`crate::leite::feature_jacobian_mul`], without forming `Ĵ_v`).
+pub fn predicted_features(p_meas: &Vector3<f64>, dp: &Vector3<f64>) -> Vector3<f64> {
+    let p = p_meas + dp;
     if p.iter().all(|v| v.is_finite()) && p[2] > 0.25 * p_meas[2] {
         p
     } else {
@@ -1034,8 +1041,9 @@ impl<R: SlotineLiRegressor<4>> LeiteController<R> {
                 if st.initialized && vision_ok_now && !rs.need_reacquire {
                     let p_pred = if rg.latency_comp {
                         let (jp, jz) = camera_jacobians(rg, rs, st, &trig, self.axis);
-                        let jv = feature_jacobian(&jp, &jz, &p_meas, &self.o_c);
-                        predict_features(&p_meas, &jv, &(theta - theta_c))
+                        let dth = theta - theta_c;
+                        let dp = feature_jacobian_mul(&jp, &jz, &p_meas, &self.o_c, &dth);
+                        predicted_features(&p_meas, &dp)
                     } else {
                         p_meas
                     };
@@ -1162,8 +1170,9 @@ impl<R: SlotineLiRegressor<4>> LeiteController<R> {
             let (jp, jz) = camera_jacobians(rg, rs, st, &trig, self.axis);
             // R9: the features now.
             let p_v = if rg.latency_comp {
-                let jv_m = feature_jacobian(&jp, &jz, &st.p_v, &self.o_c);
-                predict_features(&st.p_v, &jv_m, &(theta - rs.theta_c))
+                let dth = theta - rs.theta_c;
+                let dp = feature_jacobian_mul(&jp, &jz, &st.p_v, &self.o_c, &dth);
+                predicted_features(&st.p_v, &dp)
             } else {
                 st.p_v
             };
@@ -1213,7 +1222,10 @@ impl<R: SlotineLiRegressor<4>> LeiteController<R> {
                         rg.limit_margin,
                         rg.limit_gain,
                     );
-                    u += (Matrix4::identity() - proj) * ql;
+                    // Inside every margin (the usual case) q̇₀ = 0 and so is its projection.
+                    if ql != Vector4::zeros() {
+                        u += (Matrix4::identity() - proj) * ql;
+                    }
                     // R15: keep off the position limits, re-solving the task on the free joints.
                     if rg.damper_gain > 0.0 {
                         let db = damper_bounds(
