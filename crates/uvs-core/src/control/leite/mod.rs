@@ -352,6 +352,32 @@ pub fn torque_law_with_sin_cos<const N: usize, R: SlotineLiRegressor<N>>(
     Ok(tau - k_d.component_mul(&sigma))
 }
 
+/// Leite–Lizarralde Table 1, dynamics adaptation `â̇_d = −Γ_d Y_dᵀσ`, one explicit Euler step:
+/// `next = â_d − dt Γ_d (Y_dᵀσ)` (entry by entry, `grad = Y_dᵀσ`, over the shortest of the
+/// slices). Returns whether every entry of `next` is finite, tested in the same pass
+/// (branch-free, as [`crate::error::all_finite`]): a non-finite gradient, or one that
+/// overflows, is then refused by the caller.
+pub fn dynamics_adaptation_step(
+    next: &mut [f64],
+    a_d: &[f64],
+    grad: &[f64],
+    gamma_d: &[f64],
+    dt: f64,
+) -> bool {
+    const EXP: u64 = 0x7ff0_0000_0000_0000;
+    const EXP_ONE: u64 = 0x0010_0000_0000_0000;
+    let n = next.len().min(a_d.len()).min(grad.len()).min(gamma_d.len());
+    // Re-sliced to one length: the loop has no bounds tests and vectorises.
+    let (next, a_d, grad, gamma_d) = (&mut next[..n], &a_d[..n], &grad[..n], &gamma_d[..n]);
+    let mut carry = 0u64;
+    for i in 0..n {
+        let x = a_d[i] - dt * gamma_d[i] * grad[i];
+        next[i] = x;
+        carry |= (x.to_bits() & EXP).wrapping_add(EXP_ONE);
+    }
+    carry >> 63 == 0
+}
+
 /// `V` of the kinematic loop (see the module doc) for known true parameters.
 pub fn kinematic_lyapunov(
     state: &LeiteState,
@@ -801,6 +827,48 @@ mod tests {
             th += dth * dt;
         }
         (max_xy, max_a, max_pitch, ctl.state().clone())
+    }
+
+    #[test]
+    fn dynamics_adaptation_step_is_the_euler_step_and_flags_non_finite_results() {
+        let mut seed = 0x1234_5678_u64;
+        let mut rnd = || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((seed >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
+        };
+        for n in [0, 1, 3, 4, 7, 40, 70] {
+            let a: Vec<f64> = (0..n).map(|_| 10.0 * rnd()).collect();
+            let g: Vec<f64> = (0..n).map(|_| 1e3 * rnd()).collect();
+            let gam: Vec<f64> = (0..n).map(|_| rnd().abs()).collect();
+            let dt = 1e-3;
+            let mut next = vec![f64::NAN; n];
+            assert!(dynamics_adaptation_step(&mut next, &a, &g, &gam, dt));
+            for i in 0..n {
+                assert_eq!(next[i], a[i] - dt * gam[i] * g[i], "n {n} entry {i}");
+            }
+            // Any non-finite entry anywhere is reported (and the others still written).
+            for i in 0..n {
+                for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+                    let mut g2 = g.clone();
+                    g2[i] = bad;
+                    assert!(!dynamics_adaptation_step(&mut next, &a, &g2, &gam, dt));
+                }
+                // A finite gradient that overflows â_d.
+                let mut g2 = g.clone();
+                g2[i] = -f64::MAX;
+                let mut gam2 = gam.clone();
+                gam2[i] = 1.0;
+                assert!(!dynamics_adaptation_step(&mut next, &a, &g2, &gam2, 1e10));
+            }
+        }
+        // Slices of different lengths: the shortest one's.
+        let mut next = vec![9.0; 5];
+        assert!(dynamics_adaptation_step(
+            &mut next, &[1.0; 3], &[4.0; 4], &[1.0; 5], 0.5
+        ));
+        assert_eq!(next, vec![-1.0, -1.0, -1.0, 9.0, 9.0]);
     }
 
     #[test]

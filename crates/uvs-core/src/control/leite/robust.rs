@@ -1344,15 +1344,7 @@ impl<R: SlotineLiRegressor<4>> LeiteController<R> {
             // `â_d − dt Γ_d Y_dᵀσ` into the spare buffer, taken only when every entry is finite
             // (a non-finite gradient, or one that overflows `â_d`, leaves `â_d` as it was).
             let next = &mut self.a_d_next;
-            for (((n, a), gr), gam) in next
-                .iter_mut()
-                .zip(st.a_d.iter())
-                .zip(self.grad.iter())
-                .zip(g.gamma_d.iter())
-            {
-                *n = a - dt * gam * gr;
-            }
-            if all_finite(next) {
+            if super::dynamics_adaptation_step(next, &st.a_d, &self.grad, &g.gamma_d, dt) {
                 std::mem::swap(&mut st.a_d, next);
             }
         }
