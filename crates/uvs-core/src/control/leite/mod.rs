@@ -255,10 +255,13 @@ pub fn pitch_task(
     phi_d: f64,
 ) -> Vector4<f64> {
     let phi = theta[1] - theta[2] - theta[3];
-    let j2 = nalgebra::RowVector4::new(0.0, 1.0, -1.0, -1.0);
-    let j2_hat = j2 * (Matrix4::identity() - projector);
+    // `J₂ x = x₁ − x₂ − x₃` for J₂ = [0, 1, −1, −1], written out (no products by 0 and ±1).
+    let j2_of = |x: [f64; 4]| x[1] - x[2] - x[3];
+    let m = Matrix4::identity() - projector;
+    let j2_hat =
+        nalgebra::RowVector4::from_fn(|_, c| j2_of([m[(0, c)], m[(1, c)], m[(2, c)], m[(3, c)]]));
     let gain = j2_hat.norm_squared() + PITCH_TASK_DAMPING;
-    let err = -k_phi * (phi - phi_d) - (j2 * u1)[0];
+    let err = -k_phi * (phi - phi_d) - j2_of([u1[0], u1[1], u1[2], u1[3]]);
     j2_hat.transpose() * (err / gain)
 }
 

@@ -308,6 +308,10 @@ pub fn saturate_in_task(
     lambda_rel: f64,
 ) -> (Vector4<f64>, u32) {
     let clamp = |x: &Vector4<f64>| Vector4::from_fn(|i, _| x[i].max(b[i][0]).min(b[i][1]));
+    // Every joint inside its interval (the usual case): one branch-free test.
+    if (0..4).fold(true, |ok, i| ok & (u[i] >= b[i][0]) & (u[i] <= b[i][1])) {
+        return (*u, 0);
+    }
     let mut out = *u;
     let mut fixed = [false; 4];
     let mut c = Vector4::zeros();
