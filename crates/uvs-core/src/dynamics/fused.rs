@@ -168,6 +168,10 @@ struct Joint {
     axis: V3,
     /// `(cos α, sin α)` when the tree rotation is exactly `Rx(α)` (see [`DhRot`]).
     twist: Option<(f64, f64)>,
+    /// `twist`'s values, `(1, 0)` when there is none (read by [`SlotineLiKernel::dh_rot`]
+    /// without unwrapping).
+    ca: f64,
+    sa: f64,
 }
 
 /// One spatial vector per body, component-major (`a[k][i]`: component k of body i), so that a
@@ -338,7 +342,12 @@ impl<const N: usize> SlotineLiKernel<N> {
                 p: [xt.p.x, xt.p.y, xt.p.z],
                 axis: [a.x, a.y, a.z],
                 twist: x_twist(&m3(&rt)),
+                ca: 1.0,
+                sa: 0.0,
             };
+            if let Some((ca, sa)) = joints[i].twist {
+                (joints[i].ca, joints[i].sa) = (ca, sa);
+            }
         }
         let g = model.gravity;
         let z_axes = joints
@@ -363,10 +372,9 @@ impl<const N: usize> SlotineLiKernel<N> {
     #[inline(always)]
     fn dh_rot(&self, i: usize, s: f64, c: f64) -> DhRot {
         let j = &self.joints[i];
-        let (ca, sa) = j.twist.unwrap_or((1.0, 0.0));
         DhRot {
-            ca,
-            sa,
+            ca: j.ca,
+            sa: j.sa,
             c,
             s: j.axis[2] * s,
         }

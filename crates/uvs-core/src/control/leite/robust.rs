@@ -43,7 +43,7 @@ use super::{
 use crate::camera::OpticalAxis;
 use crate::control::servo::Events;
 use crate::control::{saturate, SlotineLiRegressor};
-use crate::error::all_finite;
+use crate::error::{all_finite, all_finite_in};
 use crate::gen3::Trig;
 use crate::leite::{
     feature_jacobian, feature_jacobian_mul, j_perp_trig, j_z_trig, y_bar_perp_from, y_bar_z_from,
@@ -437,7 +437,9 @@ fn scaled_damped_pinv_with(
     lambda_rel: f64,
     allow_jacobi: bool,
 ) -> Option<(Matrix4x3<f64>, Matrix4<f64>, f64)> {
-    if !(a_v.is_finite() && a_v > 0.0 && all_finite(j_v.as_slice())) {
+    // A non-finite Jacobian entry makes a diagonal entry of `J_s J_sᵀ` non-finite (squares
+    // summed): the test of `jjt` below refuses it, without a pass over `j_v` of its own.
+    if !(a_v.is_finite() && a_v > 0.0) {
         return None;
     }
     let d = Vector3::new(1.0, 1.0, 0.5 / a_v.sqrt());
@@ -490,7 +492,7 @@ fn scaled_damped_pinv_with(
     for r in 0..4 {
         out[(r, 2)] *= d[2];
     }
-    if !(all_finite(out.as_slice()) && all_finite(proj.as_slice())) {
+    if !all_finite_in([out.as_slice(), proj.as_slice()]) {
         return None;
     }
     Some((out, proj, lambda2))
@@ -1719,6 +1721,23 @@ pub(super) mod tests {
         assert!(
             scaled_damped_pinv(&Matrix3x4::from_element(f64::NAN), 900.0, 0.05, 0.05).is_none()
         );
+        // One non-finite entry anywhere (refused through J_s J_sᵀ's diagonal), and a
+        // non-finite or non-positive area.
+        for r in 0..3 {
+            for c in 0..4 {
+                for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+                    let mut b = j;
+                    b[(r, c)] = bad;
+                    assert!(
+                        scaled_damped_pinv(&b, 900.0, 0.05, 0.05).is_none(),
+                        "({r}, {c})"
+                    );
+                }
+            }
+        }
+        for a in [0.0, -1.0, f64::NAN, f64::INFINITY] {
+            assert!(scaled_damped_pinv(&j, a, 0.05, 0.05).is_none(), "a_v {a}");
+        }
     }
 
     /// R3's damping and floor by value, on `J_s J_sᵀ = diag(σ1², σ2², σ3²)` (`a_v = 1/4`, so
