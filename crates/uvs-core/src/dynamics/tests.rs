@@ -1351,6 +1351,26 @@ fn slotine_li_kernel_errors_are_those_of_the_fused_pass() {
     assert!(kernel
         .torque_and_gradient(&ok, &ok, &ok, &ok, &p[..39], &ok, &mut tau, &mut grad)
         .is_err());
+    // Every wrong length of either slice, short or long (among them N, 10 + N, 10N ± 1), is
+    // a shape error that names it, and writes nothing.
+    let long = vec![0.01; 60];
+    for n in [0, 1, 4, 9, 10, 14, 39, 41, 44, 60] {
+        let (mut tau, mut grad) = ([7.0; 4], vec![7.0; 40]);
+        let got =
+            kernel.torque_and_gradient(&ok, &ok, &ok, &ok, &long[..n], &ok, &mut tau, &mut grad);
+        assert!(
+            matches!(got, Err(crate::UvsError::Shape { arg: "params", .. })),
+            "params {n}: {got:?}"
+        );
+        assert_eq!(tau, [7.0; 4]);
+        let mut grad = vec![7.0; n];
+        let got = kernel.torque_and_gradient(&ok, &ok, &ok, &ok, &p, &ok, &mut tau, &mut grad);
+        assert!(
+            matches!(got, Err(crate::UvsError::Shape { arg: "out", .. })),
+            "grad {n}: {got:?}"
+        );
+        assert!(grad.iter().all(|g| *g == 7.0) && tau == [7.0; 4]);
+    }
 }
 
 /// [`ChainKernel`] (the run-time dof dispatch the point-feature laws use) equals the slice-based
