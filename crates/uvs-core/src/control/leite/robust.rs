@@ -2160,9 +2160,75 @@ pub(super) mod tests {
             assert!((j * w - v).norm() <= 1e-8 * (1.0 + v.norm()), "task lost");
             let (same, n0) = saturate_in_task(&u, &j, a_v, &v, &[[-1e9, 1e9]; 4], 0.05, 0.05);
             assert_eq!((same, n0), (u, 0));
+            // On the bounds exactly: inside, returned as is.
+            let tight = [0, 1, 2, 3].map(|k| [u[k], u[k]]);
+            assert_eq!(
+                saturate_in_task(&u, &j, a_v, &v, &tight, 0.05, 0.05),
+                (u, 0)
+            );
+            // Every joint outside (all above, or all below, their intervals): each is brought
+            // inside.
+            for side in [1.0, -1.0] {
+                let b = [0, 1, 2, 3].map(|k| {
+                    let m = u[k] - side * (0.1 + u[k].abs());
+                    if side > 0.0 {
+                        [m - 1.0, m]
+                    } else {
+                        [m, m + 1.0]
+                    }
+                });
+                let (w, n) = saturate_in_task(&u, &j, a_v, &v, &b, 0.05, 0.05);
+                assert!(n >= 1, "side {side}: nothing fixed");
+                assert!(
+                    (0..4).all(|k| w[k] >= b[k][0] - 1e-9 && w[k] <= b[k][1] + 1e-9),
+                    "side {side}: {w:?} outside {b:?}"
+                );
+            }
             tested += 1;
         }
         assert!(tested > 500, "only {tested} cases");
+    }
+
+    /// R9: the prediction is the measurement plus the first-order change (`Ĵ_v δθ`, or `dp`
+    /// given), and falls back to the measurement when the predicted area is below a quarter of
+    /// the measured one or anything is not finite.
+    #[test]
+    fn predicted_features_are_the_first_order_prediction_or_the_measurement() {
+        let mut rng = Lcg(5);
+        for _ in 0..500 {
+            let p = Vector3::new(
+                rng.range(0.0, 640.0),
+                rng.range(0.0, 480.0),
+                rng.range(1e2, 1e4),
+            );
+            let j = Matrix3x4::from_fn(|r, _| {
+                rng.range(-300.0, 300.0) * if r == 2 { 10.0 } else { 1.0 }
+            });
+            let dth = Vector4::from_fn(|_, _| rng.range(-0.01, 0.01));
+            let dp = j * dth;
+            let got = predict_features(&p, &j, &dth);
+            assert_eq!(got, predicted_features(&p, &dp));
+            if p[2] + dp[2] > 0.25 * p[2] {
+                assert_eq!(got, p + dp);
+            } else {
+                assert_eq!(got, p);
+            }
+        }
+        let p = Vector3::new(100.0, 200.0, 400.0);
+        assert_eq!(
+            predicted_features(&p, &Vector3::new(1.0, -2.0, 50.0)),
+            Vector3::new(101.0, 198.0, 450.0)
+        );
+        assert_eq!(predicted_features(&p, &Vector3::new(1.0, -2.0, -300.0)), p);
+        assert_eq!(
+            predicted_features(&p, &Vector3::new(1.0, -2.0, -299.0)),
+            Vector3::new(101.0, 198.0, 101.0)
+        );
+        assert_eq!(predicted_features(&p, &Vector3::new(f64::NAN, 0.0, 0.0)), p);
+        assert_eq!(
+            predicted_features(&p, &Vector3::new(0.0, f64::INFINITY, 0.0)),
+            p
+        );
     }
 
     /// R16: the projected rates lie in the span of the links, the projection is idempotent, and
