@@ -72,14 +72,28 @@ pub fn all_finite(values: &[f64]) -> bool {
 /// OR-ed, one test at the end (no branch per slice).
 #[inline]
 pub fn all_finite_in<const K: usize>(slices: [&[f64]; K]) -> bool {
-    const EXP: u64 = 0x7ff0_0000_0000_0000;
-    const EXP_ONE: u64 = 0x0010_0000_0000_0000;
     let mut carry = 0u64;
     for values in slices {
         for v in values {
-            carry |= (v.to_bits() & EXP).wrapping_add(EXP_ONE);
+            carry |= finite_carry(*v);
         }
     }
+    carries_finite(carry)
+}
+
+/// The test of [`all_finite`] for one value: its exponent field plus one, whose top bit is set
+/// exactly when `v` is not finite (all 11 exponent bits ones). OR the carries of many values
+/// and test them once with [`carries_finite`].
+#[inline(always)]
+pub fn finite_carry(v: f64) -> u64 {
+    const EXP: u64 = 0x7ff0_0000_0000_0000;
+    const EXP_ONE: u64 = 0x0010_0000_0000_0000;
+    (v.to_bits() & EXP).wrapping_add(EXP_ONE)
+}
+
+/// Whether OR-ed [`finite_carry`]s come from finite values only.
+#[inline(always)]
+pub fn carries_finite(carry: u64) -> bool {
     carry >> 63 == 0
 }
 

@@ -166,10 +166,8 @@ struct Joint {
     p: V3,
     /// Signed joint axis in the body frame.
     axis: V3,
-    /// `(cos α, sin α)` when the tree rotation is exactly `Rx(α)` (see [`DhRot`]).
-    twist: Option<(f64, f64)>,
-    /// `twist`'s values, `(1, 0)` when there is none (read by [`SlotineLiKernel::dh_rot`]
-    /// without unwrapping).
+    /// `(cos α, sin α)` of the twist when the tree rotation is exactly `Rx(α)` (see [`DhRot`];
+    /// `(1, 0)` otherwise, unused then: the kernel is not [`SlotineLiKernel::dh_specialised`]).
     ca: f64,
     sa: f64,
 }
@@ -329,31 +327,32 @@ impl<const N: usize> SlotineLiKernel<N> {
             });
         }
         let mut joints = [Joint::default(); N];
+        // Every tree rotation exactly a rotation about x (with the z axes below: the DH path).
+        let mut x_twists = true;
         for i in 0..N {
             let a = model.axes[i] * sign[i];
             let xt = &model.x_tree[i];
             let k = super::spatial::skew(&a);
             let k2 = k * k;
             let rt = xt.r;
+            let twist = x_twist(&m3(&rt));
+            x_twists &= twist.is_some();
+            let (ca, sa) = twist.unwrap_or((1.0, 0.0));
             joints[i] = Joint {
                 p0: m3(&(rt + rt * k2)),
                 p1: m3(&(-(rt * k2))),
                 p2: m3(&(rt * k)),
                 p: [xt.p.x, xt.p.y, xt.p.z],
                 axis: [a.x, a.y, a.z],
-                twist: x_twist(&m3(&rt)),
-                ca: 1.0,
-                sa: 0.0,
+                ca,
+                sa,
             };
-            if let Some((ca, sa)) = joints[i].twist {
-                (joints[i].ca, joints[i].sa) = (ca, sa);
-            }
         }
         let g = model.gravity;
         let z_axes = joints
             .iter()
             .all(|j| j.axis[0] == 0.0 && j.axis[1] == 0.0 && j.axis[2].abs() == 1.0);
-        let dh = z_axes && joints.iter().all(|j| j.twist.is_some());
+        let dh = z_axes && x_twists;
         Ok(SlotineLiKernel {
             joints,
             gravity: [g.x, g.y, g.z],
@@ -368,7 +367,7 @@ impl<const N: usize> SlotineLiKernel<N> {
         self.z_axes
     }
 
-    /// Joint i's rotation as [`DhRot`] from `(sin q_i, cos q_i)` (a DH kernel: `twist` is set).
+    /// Joint i's rotation as [`DhRot`] from `(sin q_i, cos q_i)` (for a DH kernel).
     #[inline(always)]
     fn dh_rot(&self, i: usize, s: f64, c: f64) -> DhRot {
         let j = &self.joints[i];

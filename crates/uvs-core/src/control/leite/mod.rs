@@ -358,7 +358,7 @@ pub fn torque_law_with_sin_cos<const N: usize, R: SlotineLiRegressor<N>>(
 /// Leite–Lizarralde Table 1, dynamics adaptation `â̇_d = −Γ_d Y_dᵀσ`, one explicit Euler step:
 /// `next = â_d − dt Γ_d (Y_dᵀσ)` (entry by entry, `grad = Y_dᵀσ`, over the shortest of the
 /// slices). Returns whether every entry of `next` is finite, tested in the same pass
-/// (branch-free, as [`crate::error::all_finite`]): a non-finite gradient, or one that
+/// (branch-free, [`crate::error::finite_carry`]): a non-finite gradient, or one that
 /// overflows, is then refused by the caller.
 pub fn dynamics_adaptation_step(
     next: &mut [f64],
@@ -367,8 +367,6 @@ pub fn dynamics_adaptation_step(
     gamma_d: &[f64],
     dt: f64,
 ) -> bool {
-    const EXP: u64 = 0x7ff0_0000_0000_0000;
-    const EXP_ONE: u64 = 0x0010_0000_0000_0000;
     let n = next.len().min(a_d.len()).min(grad.len()).min(gamma_d.len());
     // Re-sliced to one length: the loop has no bounds tests and vectorises.
     let (next, a_d, grad, gamma_d) = (&mut next[..n], &a_d[..n], &grad[..n], &gamma_d[..n]);
@@ -376,9 +374,9 @@ pub fn dynamics_adaptation_step(
     for i in 0..n {
         let x = a_d[i] - dt * gamma_d[i] * grad[i];
         next[i] = x;
-        carry |= (x.to_bits() & EXP).wrapping_add(EXP_ONE);
+        carry |= crate::error::finite_carry(x);
     }
-    carry >> 63 == 0
+    crate::error::carries_finite(carry)
 }
 
 /// `V` of the kinematic loop (see the module doc) for known true parameters.
@@ -835,12 +833,7 @@ mod tests {
     #[test]
     fn dynamics_adaptation_step_is_the_euler_step_and_flags_non_finite_results() {
         let mut seed = 0x1234_5678_u64;
-        let mut rnd = || {
-            seed = seed
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            ((seed >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
-        };
+        let mut rnd = || crate::gen3::tests::lcg(&mut seed) * 2.0 - 1.0;
         for n in [0, 1, 3, 4, 7, 40, 70] {
             let a: Vec<f64> = (0..n).map(|_| 10.0 * rnd()).collect();
             let g: Vec<f64> = (0..n).map(|_| 1e3 * rnd()).collect();

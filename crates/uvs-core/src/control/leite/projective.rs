@@ -401,12 +401,7 @@ mod tests {
     #[test]
     fn spd_solve_equals_cholesky() {
         let mut s = 0x5eed_cafe_u64;
-        let mut rnd = || {
-            s = s
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            ((s >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
-        };
+        let mut rnd = || crate::gen3::tests::lcg(&mut s) * 2.0 - 1.0;
         for case in 0..300 {
             let frames = 1 + case % 40;
             let mut a = SMatrix::<f64, N_PHI, N_PHI>::zeros();
